@@ -1,0 +1,192 @@
+"""The generic MoT assembler: builds the layer stack from any ordered set of experts and runs it.
+
+It knows no expert by name. Per layer every present expert applies its pre-norm and Q/K/V, RoPE is applied,
+all Q/K/V are concatenated (after any cached prefix K/V), one attention call runs under the composed mask,
+and the result is split back to each expert's O-projection and FFN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from einops import repeat
+from torch import Tensor, nn
+from torch.utils.checkpoint import checkpoint
+
+from vlga.experts.base import Expert, Stream
+from vlga.mot.attention import AttentionPlan
+from vlga.mot.mask import TokenMeta, VisibilityRules
+from vlga.mot.rope import InterleavedMRoPE, apply_rope
+
+
+@dataclass
+class MoTConfig:
+    """rope_theta / mrope_section: the shared rotary embedding (Qwen3-VL: 5e6, [24, 20, 20] for Dh=128).
+    attention_backend: sdpa (dense boolean mask; CPU default) or flex (block mask; GPU)."""
+
+    rope_theta: float = 5_000_000.0
+    mrope_section: list[int] | None = None
+    attention_backend: str = "sdpa"
+
+
+@dataclass(frozen=True)
+class KVPrefix:
+    """Immutable per-layer keys/values (after RoPE) of experts already run; later experts attend over it.
+
+    keys/values: one (B, Hkv, Np, Dh) tensor per layer; meta: the prefix tokens' mask metadata;
+    next_position (B,): the first 1-D position id after the prefix; experts: names it holds, in order.
+    """
+
+    keys: tuple[Tensor, ...]
+    values: tuple[Tensor, ...]
+    meta: TokenMeta
+    next_position: Tensor
+    experts: tuple[str, ...]
+
+    @property
+    def length(self) -> int:
+        return self.meta.length
+
+
+@dataclass
+class MoTOutput:
+    hidden: dict[str, Tensor]  # per expert (B, N, D) after its final norm
+    prefix: KVPrefix | None  # the input prefix extended by this call's experts, when requested
+
+
+class MoT(nn.Module):
+    def __init__(self, experts: dict[str, Expert], config: MoTConfig | None = None):
+        super().__init__()
+        if not experts:
+            raise ValueError("model.experts: at least one expert is required")
+        self.config = config or MoTConfig()
+        names = list(experts)
+        first = experts[names[0]].config
+        for name in names[1:]:
+            c = experts[name].config
+            for key in ("num_heads", "num_kv_heads", "head_dim", "num_layers"):
+                if getattr(c, key) != getattr(first, key):
+                    raise ValueError(f"model.experts.{name}.config.{key} = {getattr(c, key)} differs from "
+                                     f"{names[0]}'s {getattr(first, key)}; all experts must agree on "
+                                     "num_heads, num_kv_heads, head_dim and num_layers")
+        if first.num_heads % first.num_kv_heads:
+            raise ValueError(f"num_heads {first.num_heads} is not a multiple of num_kv_heads {first.num_kv_heads}")
+        self.experts = nn.ModuleDict(experts)
+        self.names = names
+        self.num_layers = first.num_layers
+        self.rules = VisibilityRules.build(names, {n: e.sees for n, e in experts.items()},
+                                           {n: e.pattern for n, e in experts.items()})
+        self._check_triangular()
+        half = first.head_dim // 2
+        sections = self.config.mrope_section or [half - 2 * (half // 3), half // 3, half // 3]
+        self.rope = InterleavedMRoPE(first.head_dim, self.config.rope_theta, tuple(sections))
+
+    def _check_triangular(self) -> None:
+        # An expert may only see experts listed before it: the mask is then block lower-triangular, so any
+        # leading run of experts can be computed alone and cached as a prefix.
+        for qi, q in enumerate(self.names):
+            for k in self.experts[q].sees:
+                if self.names.index(k) > qi:
+                    raise ValueError(f"mask rule: expert '{q}' sees '{k}', which comes after it in "
+                                     f"model.experts; list '{k}' before '{q}'")
+
+    def closure(self, needed: set[str]) -> list[str]:
+        """Experts that must run for ``needed`` to be computed, in MoT order."""
+        todo, out = list(needed), set()
+        while todo:
+            n = todo.pop()
+            if n not in self.experts:
+                raise KeyError(f"expert '{n}' is not configured (configured: {', '.join(self.names)})")
+            if n not in out:
+                out.add(n)
+                todo.extend(self.experts[n].sees)
+        return [n for n in self.names if n in out]
+
+    # --- running --------------------------------------------------------------------------------------
+    def forward(self, streams: dict[str, Stream], prefix: KVPrefix | None = None,
+                keep_kv: bool = False) -> MoTOutput:
+        """Run the experts in ``streams`` jointly over ``prefix``; returns each one's final hidden states."""
+        names = [n for n in self.names if n in streams]
+        if len(names) != len(streams):
+            raise KeyError(f"streams for unknown experts: {sorted(set(streams) - set(self.names))}")
+        have = set(prefix.experts if prefix else ()) | set(names)
+        for n in names:
+            missing = [k for k in self.experts[n].sees if k not in have]
+            if missing:
+                raise ValueError(f"expert '{n}' sees {missing}, which neither run now nor are in the prefix")
+        if prefix is not None:
+            late = [p for p in prefix.experts for n in names if self.names.index(p) > self.names.index(n)]
+            if late:
+                raise ValueError(f"prefix holds {late}, which come after the experts being run")
+
+        ref = streams[names[0]].tokens
+        batch, device = ref.shape[0], ref.device
+        next_pos = prefix.next_position if prefix is not None else torch.zeros(batch, dtype=torch.long, device=device)
+        metas, positions = [], []
+        for n in names:
+            s = streams[n]
+            pos, next_pos = self._positions(n, s, next_pos)
+            positions.append(pos)
+            metas.append(self._meta(n, s))
+        q_meta = TokenMeta.cat(metas)
+        k_meta = TokenMeta.cat([prefix.meta, q_meta]) if prefix is not None else q_meta
+        offset = prefix.length if prefix is not None else 0
+        plan = AttentionPlan.build(self.config.attention_backend, self.rules.to(device), q_meta, k_meta, offset)
+        cos, sin = self.rope(torch.cat(positions, dim=2), ref.dtype)
+        lengths = [streams[n].tokens.shape[1] for n in names]
+        cos_s, sin_s = cos.split(lengths, dim=1), sin.split(lengths, dim=1)
+
+        hidden = {n: streams[n].tokens for n in names}
+        keys, values = [], []
+        for li in range(self.num_layers):
+            qs, ks, vs = [], [], []
+            for i, n in enumerate(names):
+                layer = self.experts[n].layers[li]
+                q, k, v = self._maybe_ckpt(n, layer.qkv, hidden[n])
+                qs.append(apply_rope(q, cos_s[i], sin_s[i]))
+                ks.append(apply_rope(k, cos_s[i], sin_s[i]))
+                vs.append(v)
+            k_all = torch.cat(([prefix.keys[li]] if prefix is not None else []) + ks, dim=2)
+            v_all = torch.cat(([prefix.values[li]] if prefix is not None else []) + vs, dim=2)
+            if keep_kv:
+                keys.append(k_all)
+                values.append(v_all)
+            attn = plan(torch.cat(qs, dim=2), k_all, v_all).split(lengths, dim=2)
+            for i, n in enumerate(names):
+                expert = self.experts[n]
+                x = self._maybe_ckpt(n, expert.layers[li].finish, hidden[n], attn[i])
+                hidden[n] = expert.post_layer(li, x, streams[n])
+        out = {n: self.experts[n].norm(hidden[n]) for n in names}
+        new_prefix = None
+        if keep_kv:
+            new_prefix = KVPrefix(tuple(keys), tuple(values), k_meta, next_pos,
+                                  (prefix.experts if prefix else ()) + tuple(names))
+        return MoTOutput(out, new_prefix)
+
+    def _maybe_ckpt(self, name: str, fn, *args):
+        if self.experts[name].config.gradient_checkpointing and torch.is_grad_enabled():
+            return checkpoint(fn, *args, use_reentrant=False)
+        return fn(*args)
+
+    def _meta(self, name: str, s: Stream) -> TokenMeta:
+        b, n = s.valid.shape
+        device = s.valid.device
+        idx = self.names.index(name)
+        order = repeat(torch.arange(n, device=device), "n -> b n", b=b)
+        segment = s.segment if s.segment is not None else torch.zeros(b, n, dtype=torch.long, device=device)
+        expert = torch.full((b, n), idx, dtype=torch.long, device=device)
+        return TokenMeta(expert, order, segment.long(), s.valid.bool())
+
+    def _positions(self, name: str, s: Stream, next_pos: Tensor) -> tuple[Tensor, Tensor]:
+        """(3, B, N) ids for stream ``s`` and the next free 1-D id after it."""
+        b, n = s.valid.shape
+        expert = self.experts[name]
+        if expert.position_rule == "own":
+            if s.position_ids is None:
+                raise ValueError(f"expert '{name}' has position_rule 'own' but its embed gave no position_ids")
+            pos = s.position_ids.long()
+            masked = torch.where(s.valid.unsqueeze(0), pos, torch.full_like(pos, -1))
+            return pos, torch.maximum(next_pos, masked.amax(dim=(0, 2)) + 1)
+        ids = next_pos[:, None] + torch.arange(n, device=s.valid.device)[None, :]
+        return repeat(ids, "b n -> three b n", three=3), next_pos + n
