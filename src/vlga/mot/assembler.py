@@ -8,21 +8,25 @@ and the result is split back to each expert's O-projection and FFN.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import torch
 from einops import repeat
 from torch import Tensor, nn
 from torch.utils.checkpoint import checkpoint
 
-from vlga.experts.base import Expert, Stream
 from vlga.mot.attention import AttentionPlan
 from vlga.mot.mask import TokenMeta, VisibilityRules
 from vlga.mot.rope import InterleavedMRoPE, apply_rope
 
+if TYPE_CHECKING:  # experts import mot.layers, so the assembler only names them
+    from vlga.experts.base import Expert, Stream
+
 
 @dataclass
 class MoTConfig:
-    """rope_theta / mrope_section: the shared rotary embedding (Qwen3-VL: 5e6, [24, 20, 20] for Dh=128).
+    """rope_theta / mrope_section: the shared rotary embedding (Qwen3-VL: 5e6, [24, 20, 20] for Dh=128);
+    mrope_section None takes an expert's own (a pretrained VLM's), else splits Dh/2 into near-thirds.
     attention_backend: sdpa (dense boolean mask; CPU default) or flex (block mask; GPU)."""
 
     rope_theta: float = 5_000_000.0
@@ -55,6 +59,10 @@ class MoTOutput:
     prefix: KVPrefix | None  # the input prefix extended by this call's experts, when requested
 
 
+def _as_list(value) -> list:
+    return list(value) if isinstance(value, (list, tuple)) else [value]
+
+
 class MoT(nn.Module):
     def __init__(self, experts: dict[str, Expert], config: MoTConfig | None = None):
         super().__init__()
@@ -70,6 +78,18 @@ class MoT(nn.Module):
                     raise ValueError(f"model.experts.{name}.config.{key} = {getattr(c, key)} differs from "
                                      f"{names[0]}'s {getattr(first, key)}; all experts must agree on "
                                      "num_heads, num_kv_heads, head_dim and num_layers")
+        carried = [getattr(experts[n].config, "mrope_section", None) for n in names]
+        half = first.head_dim // 2
+        sections = (self.config.mrope_section or next((c for c in carried if c is not None), None)
+                    or [half - 2 * (half // 3), half // 3, half // 3])
+        for name in names:
+            # An expert that carries rotary settings (a pretrained VLM) must agree with the shared RoPE.
+            c = experts[name].config
+            for key, mine in (("rope_theta", self.config.rope_theta), ("mrope_section", sections)):
+                theirs = getattr(c, key, None)
+                if theirs is not None and _as_list(theirs) != _as_list(mine):
+                    raise ValueError(f"model.experts.{name}.config.{key} = {theirs} differs from "
+                                     f"model.policy.mot.{key} = {mine}; the MoT applies one RoPE to all experts")
         if first.num_heads % first.num_kv_heads:
             raise ValueError(f"num_heads {first.num_heads} is not a multiple of num_kv_heads {first.num_kv_heads}")
         self.experts = nn.ModuleDict(experts)
@@ -78,8 +98,6 @@ class MoT(nn.Module):
         self.rules = VisibilityRules.build(names, {n: e.sees for n, e in experts.items()},
                                            {n: e.pattern for n, e in experts.items()})
         self._check_triangular()
-        half = first.head_dim // 2
-        sections = self.config.mrope_section or [half - 2 * (half // 3), half // 3, half // 3]
         self.rope = InterleavedMRoPE(first.head_dim, self.config.rope_theta, tuple(sections))
 
     def _check_triangular(self) -> None:

@@ -1,0 +1,87 @@
+"""Weights in and out: Lightning ``.ckpt`` (resume) and safetensors (export). Nothing is ever unpickled."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from safetensors.torch import load_file, save_file
+from torch import nn
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file is missing, unreadable or does not match the model; the message names it."""
+
+
+def latest_checkpoint(path: str | Path) -> Path:
+    """``path`` itself if a file; for a run directory the newest ``last.ckpt`` (or any ``.ckpt``) under it."""
+    path = Path(path)
+    if path.is_file():
+        return path
+    if not path.is_dir():
+        raise CheckpointError(f"{path}: no such checkpoint file or run directory")
+    found = sorted(path.rglob("last*.ckpt"), key=lambda p: p.stat().st_mtime) or \
+        sorted(path.rglob("*.ckpt"), key=lambda p: p.stat().st_mtime)
+    if not found:
+        raise CheckpointError(f"{path}: no .ckpt file under this directory (run `vlga fit` first)")
+    return found[-1]
+
+
+def read_state_dict(path: str | Path, prefer_ema: bool = True) -> dict[str, torch.Tensor]:
+    """Policy weights from a ``.safetensors`` export or a Lightning ``.ckpt`` (EMA weights when present)."""
+    path = latest_checkpoint(path)
+    try:
+        if path.suffix == ".safetensors":
+            return load_file(str(path))
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - any read failure becomes one line naming the file
+        raise CheckpointError(f"{path}: cannot read checkpoint ({type(exc).__name__}: {exc})".splitlines()[0]) from exc
+    if "state_dict" not in ckpt:
+        raise CheckpointError(f"{path}: not a Lightning checkpoint (no 'state_dict')")
+    state = {k.removeprefix("policy."): v for k, v in ckpt["state_dict"].items() if k.startswith("policy.")}
+    ema = ckpt.get("vlga_ema") if prefer_ema else None
+    for name, value in (ema or {}).items():
+        state[f"mot.experts.{name}"] = value
+    return state
+
+
+def load_weights(policy: nn.Module, path: str | Path, strict: bool = True) -> None:
+    """Load into ``policy``; any missing, unexpected or mis-shaped key fails naming it before anything changes."""
+    state = read_state_dict(path)
+    own = policy.state_dict()
+    # Exports omit training-only parts (the pointmap decoder); their absence is expected.
+    optional = _training_only_prefixes(policy)
+    missing = [k for k in own if k not in state and not k.startswith(optional)]
+    unexpected = [k for k in state if k not in own]
+    shaped = [k for k in state if k in own and state[k].shape != own[k].shape]
+    where = latest_checkpoint(path)
+    if shaped:
+        k = shaped[0]
+        raise CheckpointError(f"{where}: tensor '{k}' has shape {tuple(state[k].shape)}, model expects "
+                              f"{tuple(own[k].shape)} ({len(shaped)} mis-shaped)")
+    if strict and (missing or unexpected):
+        k = (missing or unexpected)[0]
+        kind = "missing" if missing else "unexpected"
+        raise CheckpointError(f"{where}: {kind} key '{k}' ({len(missing)} missing, {len(unexpected)} unexpected)")
+    policy.load_state_dict(state, strict=False)
+
+
+def _training_only_prefixes(policy: nn.Module) -> tuple[str, ...]:
+    return tuple(f"mot.experts.{n}.{part}." for n, e in policy.mot.experts.items() for part in e.training_only_parts)
+
+
+def inference_state_dict(policy: nn.Module) -> dict[str, torch.Tensor]:
+    """Weights an inference deployment needs: everything but the experts' training-only parts."""
+    drop = _training_only_prefixes(policy)
+    return {k: v.detach().contiguous().cpu() for k, v in policy.state_dict().items() if not k.startswith(drop)}
+
+
+def export_safetensors(policy: nn.Module, out: str | Path) -> Path:
+    out = Path(out)
+    if out.exists():
+        raise CheckpointError(f"{out}: already exists; refusing to overwrite (choose another --out)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    save_file(inference_state_dict(policy), str(tmp), metadata={"format": "pt", "producer": "vlga"})
+    tmp.replace(out)
+    return out

@@ -1,0 +1,207 @@
+"""`vlga` command line: Lightning subcommands (fit/validate/test/predict) plus the project's tools."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+LIGHTNING = ("fit", "validate", "test", "predict")
+TOOLS: dict[str, str] = {
+    "prepare": "vlga.data.prepare:main",
+    "synth": "vlga.data.synth:main",
+    "experts": "vlga.cli:experts_main",
+    "export": "vlga.cli:export_main",
+    "visualize": "vlga.cli:visualize_main",
+    "b2d-score": "vlga.closed_loop.b2d_score:main",
+}
+USAGE = f"usage: vlga {{{','.join(LIGHTNING + tuple(TOOLS))}}} ... (vlga COMMAND --help for details)"
+
+
+def _tool(target: str) -> Callable[[list[str]], int]:
+    module, _, fn = target.partition(":")
+    return getattr(importlib.import_module(module), fn)
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    """Exceptions that mean bad input: printed as one line, exit status 2."""
+    from vlga.checkpoints import CheckpointError
+    from vlga.config import ConfigError
+    from vlga.experts.registry import ExpertRegistryError
+
+    errors: list[type[BaseException]] = [CheckpointError, ConfigError, ExpertRegistryError, FileNotFoundError]
+    try:
+        from vlga.data.errors import DataError
+
+        errors.append(DataError)
+    except ImportError:
+        pass
+    try:
+        from jsonargparse import ArgumentError
+
+        errors.append(ArgumentError)
+    except ImportError:
+        pass
+    return tuple(errors)
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip() or type(exc).__name__
+    return " ".join(line.strip() for line in text.splitlines() if line.strip())
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(USAGE)
+        return 0 if argv else 2
+    command = argv[0]
+    try:
+        if command in TOOLS:
+            return int(_tool(TOOLS[command])(argv[1:]) or 0)
+        if command in LIGHTNING:
+            run_lightning(argv)
+            return 0
+    except _user_errors() as exc:
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except (KeyError, ValueError) as exc:
+        # Config-derived failures raised while building the model name their key; keep them one line.
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    print(f"error: unknown command '{command}'. {USAGE}", file=sys.stderr)
+    return 2
+
+
+# --- Lightning -----------------------------------------------------------------------------------------
+def build_cli(args: list[str], run: bool = True):
+    from lightning.pytorch.cli import LightningCLI
+
+    from vlga.data.datamodule import NuScenesDataModule
+    from vlga.training.module import VLGAModule
+
+    class VLGACLI(LightningCLI):
+        def _find_checkpoint(self) -> None:
+            sub = self.config_init[self.subcommand]
+            if sub.get("ckpt_path"):
+                return
+            from vlga.checkpoints import latest_checkpoint
+
+            logger = self.trainer.logger
+            run_dir = Path(logger.save_dir) / logger.name if logger is not None else Path(self.trainer.default_root_dir)
+            found = latest_checkpoint(run_dir)
+            print(f"using checkpoint {found}")
+            sub["ckpt_path"] = str(found)
+
+        def before_test(self) -> None:
+            self._find_checkpoint()
+
+        def before_validate(self) -> None:
+            self._find_checkpoint()
+
+        def before_predict(self) -> None:
+            self._find_checkpoint()
+
+    return VLGACLI(VLGAModule, NuScenesDataModule, args=args, run=run, seed_everything_default=0,
+                   save_config_kwargs={"overwrite": True}, parser_kwargs={"exit_on_error": False})
+
+
+def run_lightning(argv: list[str]) -> None:
+    build_cli(argv)
+
+
+# --- tools ---------------------------------------------------------------------------------------------
+def experts_main(argv: list[str]) -> int:
+    argparse.ArgumentParser(prog="vlga experts", description="List registered experts and their origin.").parse_args(argv)
+    from vlga.experts import available
+
+    rows = [(e.name, e.origin, e.target) for e in available()]
+    widths = [max(len(r[i]) for r in rows + [("name", "origin", "target")]) for i in range(3)]
+    for row in [("name", "origin", "target")] + rows:
+        print("  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip())
+    return 0
+
+
+def _policy_from_checkpoint(path: str):
+    import torch
+
+    from vlga.checkpoints import CheckpointError, latest_checkpoint, load_weights
+    from vlga.policy import VLGAPolicy
+    from vlga.training.module import _policy_from_dict
+
+    ckpt_path = latest_checkpoint(path)
+    try:
+        ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001
+        raise CheckpointError(f"{ckpt_path}: cannot read checkpoint ({type(exc).__name__})") from exc
+    hp = ckpt.get("hyper_parameters", {})
+    if "policy" not in hp:
+        raise CheckpointError(f"{ckpt_path}: no vlga policy hyper-parameters in this checkpoint")
+    policy = VLGAPolicy(_policy_from_dict(hp["policy"]))
+    load_weights(policy, ckpt_path)
+    return policy, ckpt_path
+
+
+def export_main(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(prog="vlga export",
+                                description="Export inference weights (EMA when present, without training-only "
+                                            "parts such as the pointmap decoder) to safetensors.")
+    p.add_argument("--ckpt", required=True, help="a .ckpt file or a run directory (its newest last.ckpt)")
+    p.add_argument("--out", required=True, help="output .safetensors path (never overwritten)")
+    args = p.parse_args(argv)
+    from vlga.checkpoints import export_safetensors
+
+    policy, src = _policy_from_checkpoint(args.ckpt)
+    out = export_safetensors(policy, args.out)
+    print(f"exported {src} -> {out}")
+    return 0
+
+
+def visualize_main(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(prog="vlga visualize",
+                                description="Write PNGs: trajectories on the front camera, BEV, cameras + pointmap.")
+    p.add_argument("--config", action="append", required=True, help="the run's config(s), as given to vlga fit")
+    p.add_argument("--ckpt", default=None, help="checkpoint or run directory (default: the run's latest)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--num", type=int, default=4, help="number of validation samples")
+    args = p.parse_args(argv)
+    import torch
+
+    from vlga.checkpoints import latest_checkpoint
+    from vlga.viz import visualize_sample
+
+    cli = build_cli([a for c in args.config for a in ("--config", c)], run=False)
+    module, dm = cli.model, cli.datamodule
+    if args.ckpt is None:
+        logger = cli.trainer.logger
+        args.ckpt = str(Path(logger.save_dir) / logger.name)
+    ckpt = latest_checkpoint(args.ckpt)
+    state = torch.load(ckpt, map_location="cpu", weights_only=True)
+    module.load_state_dict(state["state_dict"])
+    module.eval()
+    dm.setup("validate")
+    out = Path(args.out)
+    written = 0
+    for batch in dm.val_dataloader():
+        batch = dm.on_after_batch_transfer(batch, 0)
+        with torch.no_grad():
+            result = module.policy.plan({**batch, "decode_pointmap": True})
+        pointmap = result.get("geometry.pointmap_xyz_m")
+        for i in range(batch["images"].shape[0]):
+            if written >= args.num:
+                break
+            sample = {k: v[i].cpu().numpy() if torch.is_tensor(v) else v[i] for k, v in batch.items()}
+            sample["images"] = (sample["images"] * 255).round().astype("uint8")
+            pm = pointmap[i].float().cpu().numpy() if pointmap is not None else None
+            for path in visualize_sample(sample, result["trajectory"][i].float().cpu().numpy(), pm, out / f"{written:03d}"):
+                print(path)
+            written += 1
+        if written >= args.num:
+            break
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

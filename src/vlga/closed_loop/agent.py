@@ -1,0 +1,119 @@
+"""``VLGAAgent``: the CARLA leaderboard agent Bench2Drive runs (``--agent`` points at this module).
+
+Per tick: decode the sensors, locate the ego (GNSS at the LiDAR mount, compass), advance along the route
+to get the target point and its command, build the batch-format input, plan 3 s of waypoints and turn them
+into steer / throttle / brake with ``TrajectoryController``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+from typing import Any
+
+import numpy as np
+import torch
+
+from vlga.closed_loop.config import AgentConfig, load_agent_config
+from vlga.closed_loop.control import make_control
+from vlga.closed_loop.ego_history import EgoHistory
+from vlga.closed_loop.geo import GeoReference, compass_to_yaw, world_to_vlga
+from vlga.closed_loop.observation import model_batch, rig_calibration
+from vlga.closed_loop.pid import ControlOutput, TrajectoryController
+from vlga.closed_loop.planner import Planner, load_planner
+from vlga.closed_loop.route import RouteFollower
+from vlga.closed_loop.sensors import SensorFrame, read_sensors, sensor_specs
+from vlga.data.bench2drive.commands import b2d_command_index, three_way_command
+from vlga.data.bench2drive.frames import CARLA_TO_VLGA
+
+try:
+    from leaderboard.autoagents.autonomous_agent import AutonomousAgent, Track
+except ImportError:
+    from vlga.closed_loop.base import AutonomousAgent, Track
+
+FUTURE_STEPS = 6
+
+
+def get_entry_point() -> str:
+    """Name of the agent class, as the leaderboard looks it up."""
+    return "VLGAAgent"
+
+
+class VLGAAgent(AutonomousAgent):
+    """Sensors track agent; ``setup`` takes the agent config path (Bench2Drive appends ``+<save name>``)."""
+
+    cfg: AgentConfig
+    planner: Planner
+    last_output: ControlOutput | None
+
+    def setup(self, path_to_conf_file: str) -> None:
+        self.track = Track.SENSORS
+        config_path = path_to_conf_file
+        if os.environ.get("IS_BENCH2DRIVE"):
+            config_path = config_path.split("+")[0]
+        self.cfg = load_agent_config(config_path)
+        self.device = torch.device(self.cfg.device)
+        self.planner = load_planner(self.cfg.planner_config, self.cfg.checkpoint)
+        self.controller = TrajectoryController(self.cfg.controller)
+        self.intrinsics, self.cam_to_lidar = rig_calibration(self.cfg.image_size)
+        self.history = EgoHistory()
+        self.route: RouteFollower | None = None
+        self.geo: GeoReference | None = None
+        self.yaw = 0.0
+        self.last_output = None
+
+    def sensors(self) -> list[dict[str, Any]]:
+        return sensor_specs()
+
+    def _start_route(self) -> None:
+        """Route points from the world-coordinate plan; its first GNSS/world pair fixes the geo-reference."""
+        if not self._global_plan_world_coord or not self._global_plan:
+            raise RuntimeError("VLGAAgent: no route (set_global_plan was not called)")
+        points = np.array([[tr.location.x, tr.location.y] for tr, _ in self._global_plan_world_coord])
+        options = [int(getattr(option, "value", option)) for _, option in self._global_plan_world_coord]
+        gnss = self._global_plan[0][0]
+        self.geo = GeoReference.from_pair(points[0, 0], points[0, 1], float(gnss["lat"]), float(gnss["lon"]))
+        self.route = RouteFollower(points, options, self.cfg.route_min_distance_m,
+                                   self.cfg.route_max_distance_m)
+
+    def _ego_status(self, frame: SensorFrame) -> tuple[np.ndarray, np.ndarray, float]:
+        """Velocity, acceleration (LIDAR axes), CCW yaw rate; zeros unless the status comes from sensors."""
+        if self.cfg.ego_status_source != "sensors":
+            return np.zeros(2), np.zeros(2), 0.0
+        # The IMU is mounted without rotation, so its CARLA axes are the ego's and the LiDAR's.
+        axes = CARLA_TO_VLGA[:3, :3]
+        return np.array([0.0, frame.speed]), (axes @ frame.accel)[:2], float(-frame.gyro[2])
+
+    def _plan(self, batch: dict[str, torch.Tensor]) -> np.ndarray:
+        autocast = (torch.autocast(device_type=self.device.type, dtype=torch.bfloat16)
+                    if self.cfg.dtype == "bfloat16" else contextlib.nullcontext())
+        with torch.no_grad(), autocast:
+            traj = self.planner.plan(batch, self.cfg.ego_status_source)
+        traj = traj.detach().float().cpu().numpy()
+        if traj.shape != (1, FUTURE_STEPS, 2):
+            raise ValueError(f"planner returned shape {traj.shape}, expected (1, {FUTURE_STEPS}, 2)")
+        return traj[0]
+
+    def run_step(self, input_data: dict[str, Any], timestamp: float) -> Any:
+        if self.route is None:
+            self._start_route()
+        frame = read_sensors(input_data, self.cfg.image_size, self.cfg.jpeg_quality)
+        xy = self.geo.to_xy(frame.lat, frame.lon)
+        if not math.isnan(frame.compass):
+            self.yaw = compass_to_yaw(frame.compass)
+        target_world, road_option = self.route.step(xy)
+        target = world_to_vlga(target_world, xy, self.yaw)
+        past, past_mask = self.history.past_waypoints(timestamp, xy, self.yaw)
+        self.history.add(timestamp, xy)
+        velocity, accel, yaw_rate = self._ego_status(frame)
+        batch = model_batch(frame.images, self.intrinsics, self.cam_to_lidar, past, past_mask, velocity,
+                            accel, yaw_rate, three_way_command(road_option), b2d_command_index(road_option),
+                            target, self.device)
+        self.last_output = self.controller.step(self._plan(batch), frame.speed, target)
+        return make_control(self.last_output.steer, self.last_output.throttle, self.last_output.brake)
+
+    def destroy(self) -> None:
+        self.planner = None
+        if torch.cuda.is_available():
+            torch.cuda.empty_cache()

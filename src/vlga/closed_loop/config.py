@@ -1,0 +1,68 @@
+"""The agent's config file (YAML or JSON), mapped strictly onto ``AgentConfig``.
+
+Example::
+
+    planner_config: configs/vlga_base.yaml   # relative paths are relative to this file
+    checkpoint: checkpoints/vlga_base.safetensors
+    ego_status_source: none                   # sensors | none | predicted
+    dtype: bfloat16                           # bfloat16 | float32
+    controller: {turn: {kp: 0.75, ki: 0.75, kd: 0.3, window: 40}}
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from vlga.closed_loop.pid import ControllerConfig
+from vlga.config import ConfigError, from_dict
+
+#: ``sensors``: measured speed / IMU fill the ego status. ``none`` / ``predicted``: the ego-status keys are
+#: zeroed so no measurement reaches the model (the open-loop "without ego status" protocol); the value is
+#: passed to the planner, which ignores the status or uses its own prediction.
+EGO_STATUS_SOURCES = ("sensors", "none", "predicted")
+DTYPES = ("bfloat16", "float32")
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """Everything ``VLGAAgent.setup`` reads. ``image_size`` is the model's (H, W)."""
+
+    planner_config: str
+    checkpoint: str
+    ego_status_source: str = "sensors"
+    dtype: str = "bfloat16"
+    device: str = "cuda"
+    image_size: tuple[int, int] = (544, 960)
+    jpeg_quality: int = 20
+    route_min_distance_m: float = 4.0
+    route_max_distance_m: float = 50.0
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+
+
+def load_agent_config(path: str | Path) -> AgentConfig:
+    """Read and validate an agent config; errors name the file and key."""
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"{path}: agent config not found")
+    text = path.read_text()
+    try:
+        data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as exc:
+        raise ConfigError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'YAML'} ({exc})".replace(
+            "\n", " ")) from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: agent config must be a mapping")
+    for key in ("planner_config", "checkpoint"):
+        if isinstance(data.get(key), str) and not Path(data[key]).is_absolute():
+            data[key] = str(path.parent / data[key])
+    cfg = from_dict(AgentConfig, data, str(path))
+    if cfg.ego_status_source not in EGO_STATUS_SOURCES:
+        raise ConfigError(f"{path}.ego_status_source: '{cfg.ego_status_source}' is not one of "
+                          f"{', '.join(EGO_STATUS_SOURCES)}")
+    if cfg.dtype not in DTYPES:
+        raise ConfigError(f"{path}.dtype: '{cfg.dtype}' is not one of {', '.join(DTYPES)}")
+    return cfg

@@ -1,0 +1,63 @@
+"""Ego targets from Bench2Drive annotations, in the current vlga LIDAR frame (x right, y forward, metres)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from vlga.data.bench2drive.frames import ego_to_lidar, world_to_lidar
+from vlga.data.bench2drive.layout import Anno, field, matrix
+from vlga.data.ego import EgoStatus
+from vlga.data.errors import DataError
+from vlga.data.geometry import transform_points
+
+LIDAR_TOP = "LIDAR_TOP"
+
+
+def lidar_world_to_vlga(anno: Anno, path: Path) -> np.ndarray:
+    """(4, 4) CARLA world -> this frame's vlga LIDAR frame."""
+    sensors = field(anno, "sensors", path)
+    return world_to_lidar(matrix(field(sensors, LIDAR_TOP, path, "sensors."), "world2lidar", path,
+                                 "sensors.LIDAR_TOP."))
+
+
+def lidar_ego_to_vlga(anno: Anno, path: Path) -> np.ndarray:
+    """(4, 4) CARLA ego frame (where LiDAR points are stored) -> this frame's vlga LIDAR frame."""
+    sensors = field(anno, "sensors", path)
+    return ego_to_lidar(matrix(field(sensors, LIDAR_TOP, path, "sensors."), "lidar2ego", path,
+                               "sensors.LIDAR_TOP."))
+
+
+def lidar_origins(world_to_now: np.ndarray, others: list[tuple[Anno, Path] | None]) -> tuple[
+        np.ndarray, np.ndarray]:
+    """LiDAR origins of other frames in the current vlga LIDAR frame -> (T, 2) metres and (T,) validity.
+
+    The LiDAR is rigid on the ego, so this is the ego path as nuScenes' waypoints define it.
+    """
+    traj = np.zeros((len(others), 2), dtype=np.float32)
+    mask = np.zeros(len(others), dtype=bool)
+    for i, other in enumerate(others):
+        if other is None:
+            continue
+        origin_world = np.linalg.inv(lidar_world_to_vlga(*other))[:3, 3]
+        traj[i] = transform_points(world_to_now, origin_world[None])[0, :2]
+        mask[i] = True
+    return traj, mask
+
+
+def ego_status(anno: Anno, path: Path) -> EgoStatus:
+    """Speedometer, IMU accelerometer and gyroscope of this frame on vlga LIDAR axes.
+
+    ``speed`` is along the ego's forward axis (m/s); ``acceleration`` and ``angular_velocity`` are the IMU's
+    CARLA ego-frame readings (m/s^2, rad/s, z clockwise-positive), so the CCW yaw rate is
+    ``-angular_velocity[2]``.
+    """
+    rot = lidar_ego_to_vlga(anno, path)[:3, :3]
+    speed = float(np.nan_to_num(float(field(anno, "speed", path) or 0.0)))
+    accel = np.nan_to_num(np.asarray(field(anno, "acceleration", path), dtype=np.float64))
+    gyro = np.nan_to_num(np.asarray(field(anno, "angular_velocity", path), dtype=np.float64))
+    if accel.shape != (3,) or gyro.shape != (3,):
+        raise DataError(f"{path}: 'acceleration' and 'angular_velocity' must have 3 values each")
+    velocity = rot @ np.array([speed, 0.0, 0.0])
+    return EgoStatus(velocity[:2].astype(np.float32), (rot @ accel)[:2].astype(np.float32), float(-gyro[2]))

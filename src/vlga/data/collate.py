@@ -1,0 +1,35 @@
+"""Batch collation: stacks fixed-size fields, pads the per-sample box count M with masks, lists strings."""
+
+from __future__ import annotations
+
+import torch
+
+#: field -> (axis holding M, padding value).
+_PADDED = {"gt_boxes": (0, 0.0), "gt_labels": (0, 0), "gt_instance": (0, -1),
+           "gt_fut_boxes": (1, 0.0), "gt_fut_boxes_mask": (1, False)}
+_STRINGS = ("sample_token", "scene_token")
+
+
+def _pad(t: torch.Tensor, axis: int, size: int, value: float) -> torch.Tensor:
+    shape = list(t.shape)
+    shape[axis] = size - t.shape[axis]
+    return torch.cat([t, torch.full(shape, value, dtype=t.dtype)], dim=axis)
+
+
+def collate_samples(samples: list[dict]) -> dict:
+    """List of Dataset items -> batch dict (docs/batch_format.md); adds ``gt_boxes_mask`` (B, M)."""
+    if not samples:
+        raise ValueError("collate_samples: empty batch")
+    m = max(int(s["gt_boxes"].shape[0]) for s in samples)
+    batch: dict = {}
+    for key in samples[0]:
+        if key in _STRINGS:
+            batch[key] = [s[key] for s in samples]
+        elif key in _PADDED:
+            axis, value = _PADDED[key]
+            batch[key] = torch.stack([_pad(s[key], axis, m, value) for s in samples])
+        else:
+            batch[key] = torch.stack([s[key] for s in samples])
+    batch["gt_boxes_mask"] = torch.stack(
+        [torch.arange(m) < s["gt_boxes"].shape[0] for s in samples])
+    return batch

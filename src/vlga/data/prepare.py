@@ -1,0 +1,167 @@
+"""`vlga prepare`: raw nuScenes tables -> index.json, manifest.json and one safetensors file per keyframe."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from vlga.data.errors import DataError
+from vlga.data.sample import SampleBuilder, SampleConfig
+from vlga.data.store import atomic_write_bytes, decode_sample, file_sha256, write_sample
+from vlga.data.tables import NuScenesTables
+
+FORMAT_VERSION = 1
+INDEX_FILE = "index.json"
+MANIFEST_FILE = "manifest.json"
+SAMPLES_DIR = "samples"
+
+
+@dataclass(frozen=True)
+class IndexEntry:
+    """One keyframe of the prepared set: its tokens, split and file (relative to the prepared dir)."""
+
+    sample_token: str
+    scene_token: str
+    split: str
+    file: str
+
+
+def build_index(tables: NuScenesTables, splits: Sequence[str]) -> list[IndexEntry]:
+    """Keyframes of ``splits`` in scene-name then time order."""
+    entries = []
+    for split in splits:
+        for scene in tables.split_scenes(split):
+            for sample in tables.scene_samples(scene):
+                entries.append(IndexEntry(sample["token"], scene["token"], split,
+                                          f"{SAMPLES_DIR}/{sample['token']}.safetensors"))
+    return entries
+
+
+_WORKER: dict[str, object] = {}
+
+
+def _prepare_one(args: tuple[str, str]) -> tuple[str, str, bool]:
+    """(sample token, output path) -> (token, sha256, reused). Runs in a worker with ``_WORKER`` set."""
+    token, path_str = args
+    builder: SampleBuilder = _WORKER["builder"]  # type: ignore[assignment]
+    path = Path(path_str)
+    config_json = builder.config.to_json()
+    if path.exists():
+        try:
+            existing = decode_sample(path.read_bytes(), path)
+        except DataError:
+            existing = None  # unreadable output of ours: rebuilt below, atomically replacing it
+        if existing and existing.meta.get("config") == config_json and existing.meta.get("sample_token") == token:
+            return token, file_sha256(path), True
+    sample = builder.build(token)
+    sample.meta["config"] = config_json
+    return token, write_sample(path, sample), False
+
+
+def prepare(root: str | Path, version: str, out: str | Path, workers: int = 1,
+            config: SampleConfig | None = None, splits: Sequence[str] | None = None,
+            progress: bool = True) -> dict:
+    """Prepare every keyframe of ``splits`` (default: all the version defines) -> the manifest dict.
+
+    Resumable: a sample whose file exists, parses and was built with the same config is kept, so an
+    interrupted run continues where it stopped; writes are atomic, so no half file survives a crash.
+    """
+    config = config or SampleConfig()
+    out = Path(out)
+    tables = NuScenesTables(root, version)
+    splits = list(splits) if splits is not None else tables.split_names()
+    entries = build_index(tables, splits)
+    if not entries:
+        raise DataError(f"{Path(root) / version}: no keyframes in splits {splits}")
+    (out / SAMPLES_DIR).mkdir(parents=True, exist_ok=True)
+    _WORKER["builder"] = SampleBuilder(tables, config)
+    jobs = [(e.sample_token, str(out / e.file)) for e in entries]
+    start = time.perf_counter()
+    checksums: dict[str, str] = {}
+    reused = 0
+    bar = tqdm(total=len(jobs), desc="prepare", unit="sample", disable=not progress, file=sys.stderr)
+    try:
+        if workers > 1:
+            with multiprocessing.get_context("fork").Pool(workers) as pool:
+                for token, sha, was_reused in pool.imap_unordered(_prepare_one, jobs, chunksize=4):
+                    checksums[token], reused = sha, reused + was_reused
+                    bar.update()
+        else:
+            for job in jobs:
+                token, sha, was_reused = _prepare_one(job)
+                checksums[token], reused = sha, reused + was_reused
+                bar.update()
+    finally:
+        bar.close()
+        _WORKER.clear()
+    manifest = {
+        "format": FORMAT_VERSION,
+        "root": str(Path(root).resolve()),
+        "version": version,
+        "config": json.loads(config.to_json()),
+        "counts": {"samples": len(entries), "scenes": len({e.scene_token for e in entries}),
+                   **{s: sum(e.split == s for e in entries) for s in splits}},
+        "sha256": {e.file: checksums[e.sample_token] for e in entries},
+        "seconds": round(time.perf_counter() - start, 3),
+        "reused": reused,
+    }
+    atomic_write_bytes(out / INDEX_FILE, json.dumps([e.__dict__ for e in entries], indent=1).encode())
+    atomic_write_bytes(out / MANIFEST_FILE, json.dumps(manifest, indent=1).encode())
+    return manifest
+
+
+def load_prepared(prepared_dir: str | Path) -> tuple[list[IndexEntry], dict]:
+    """Read a prepared directory's index and manifest; missing or malformed files raise DataError."""
+    prepared_dir = Path(prepared_dir)
+    out = []
+    for name in (INDEX_FILE, MANIFEST_FILE):
+        path = prepared_dir / name
+        if not path.exists():
+            raise DataError(f"{path}: missing; run `vlga prepare --out {prepared_dir}` first")
+        try:
+            out.append(json.loads(path.read_text()))
+        except json.JSONDecodeError as exc:
+            raise DataError(f"{path}: not valid JSON ({exc})") from None
+    index, manifest = out
+    if manifest.get("format") != FORMAT_VERSION:
+        raise DataError(f"{prepared_dir / MANIFEST_FILE}: format {manifest.get('format')!r}, "
+                        f"expected {FORMAT_VERSION}")
+    try:
+        return [IndexEntry(**e) for e in index], manifest
+    except TypeError as exc:
+        raise DataError(f"{prepared_dir / INDEX_FILE}: malformed entry ({exc})") from None
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """CLI: ``vlga prepare --root R --version V --out DIR [--workers N]``; DataError -> one line, exit 2."""
+    parser = argparse.ArgumentParser(prog="vlga prepare", description=__doc__)
+    parser.add_argument("--root", default=None, help="nuScenes root (default: the embedded demo set)")
+    parser.add_argument("--version", default="v1.0-trainval")
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--num-sweeps", type=int, default=10)
+    parser.add_argument("--image-size", type=int, nargs=2, default=(544, 960), metavar=("H", "W"))
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    try:
+        root, version = args.root, args.version
+        if root is None:
+            from vlga.data.synth.cache import DEMO_VERSION, demo_root
+
+            root, version = str(demo_root()), DEMO_VERSION
+        config = SampleConfig(image_hw=tuple(args.image_size), num_sweeps=args.num_sweeps)
+        manifest = prepare(root, version, args.out, args.workers, config, progress=not args.no_progress)
+    except DataError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"prepared {manifest['counts']['samples']} samples ({manifest['reused']} reused) "
+          f"in {manifest['seconds']:.1f} s -> {args.out}")
+    return 0

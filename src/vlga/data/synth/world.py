@@ -1,0 +1,168 @@
+"""Synthetic driving world: a road along a curving reference path, a scripted ego and box agents.
+
+Global frame: x east, y north, z up, metres; the ground is the plane z = 0. Road coordinates (s, d):
+arc length along the reference path and lateral offset, positive to the left. The ego drives in the
+lane centred on d = 0; the oncoming lane is centred on d = +3.5.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+KINDS = ("curve_left", "stop", "curve_right", "swerve", "follow")
+LANE_WIDTH_M = 3.5
+PATH_STEP_M = 0.25
+
+
+@dataclass(frozen=True)
+class RoadPath:
+    """Reference path sampled every PATH_STEP_M: (S,) arc length, (S, 2) xy, (S,) heading rad."""
+
+    s: np.ndarray
+    xy: np.ndarray
+    heading: np.ndarray
+
+    @staticmethod
+    def from_curvature(length_m: float, curve_start_m: float, curvature_per_m: float) -> RoadPath:
+        s = np.arange(0.0, length_m, PATH_STEP_M)
+        kappa = np.where(s >= curve_start_m, curvature_per_m, 0.0)
+        heading = np.concatenate([[0.0], np.cumsum(kappa[:-1]) * PATH_STEP_M])
+        xy = np.concatenate([[[0.0, 0.0]], np.cumsum(
+            np.stack([np.cos(heading[:-1]), np.sin(heading[:-1])], -1) * PATH_STEP_M, axis=0)])
+        return RoadPath(s, xy, heading)
+
+    def pose(self, s_m: np.ndarray, d_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Road coordinates (...,) -> global xy (..., 2) and path heading (...,)."""
+        s_m = np.clip(s_m, self.s[0], self.s[-1])
+        heading = np.interp(s_m, self.s, self.heading)
+        x = np.interp(s_m, self.s, self.xy[:, 0]) - np.sin(heading) * d_m
+        y = np.interp(s_m, self.s, self.xy[:, 1]) + np.cos(heading) * d_m
+        return np.stack([x, y], -1), heading
+
+
+@dataclass(frozen=True)
+class Agent:
+    """A box agent moving along the road: s(t) = s0 + speed * t at fixed offset d; heading flipped if oncoming."""
+
+    name: str
+    category: str
+    size_wlh: tuple[float, float, float]
+    s0_m: float
+    d_m: float
+    speed_mps: float
+    oncoming: bool = False
+
+    def s_at(self, t_s: np.ndarray) -> np.ndarray:
+        direction = -1.0 if self.oncoming else 1.0
+        return self.s0_m + direction * self.speed_mps * np.asarray(t_s)
+
+
+@dataclass(frozen=True)
+class Ego:
+    """Ego script: speed v0 with an optional stop at ``stop_s_m`` and an optional lateral swerve."""
+
+    v0_mps: float
+    stop_s_m: float | None = None
+    brake_mps2: float = 2.5
+    swerve_center_s_m: float | None = None
+    swerve_offset_m: float = LANE_WIDTH_M
+    swerve_ramp_m: float = 18.0
+    swerve_hold_m: float = 22.0
+
+    def s_at(self, t_s: np.ndarray) -> np.ndarray:
+        t = np.asarray(t_s, dtype=np.float64)
+        cruise = self.v0_mps * t
+        if self.stop_s_m is None:
+            return cruise
+        brake_len = self.v0_mps ** 2 / (2 * self.brake_mps2)
+        t_brake = (self.stop_s_m - brake_len) / self.v0_mps
+        tau = np.clip(t - t_brake, 0.0, self.v0_mps / self.brake_mps2)
+        braking = self.stop_s_m - brake_len + self.v0_mps * tau - 0.5 * self.brake_mps2 * tau ** 2
+        return np.where(t < t_brake, cruise, braking)
+
+    def d_at(self, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Lateral offset (m) and its derivative d'(s) along the swerve: cosine ramps out, hold, back."""
+        s = np.asarray(s_m, dtype=np.float64)
+        if self.swerve_center_s_m is None:
+            return np.zeros_like(s), np.zeros_like(s)
+        start = self.swerve_center_s_m - self.swerve_hold_m / 2 - self.swerve_ramp_m
+        u = np.clip((s - start) / self.swerve_ramp_m, 0, 1)
+        v = np.clip((s - start - self.swerve_ramp_m - self.swerve_hold_m) / self.swerve_ramp_m, 0, 1)
+        d = self.swerve_offset_m * 0.5 * ((1 - np.cos(np.pi * u)) - (1 - np.cos(np.pi * v)))
+        rising = (u > 0) & (u < 1)
+        falling = (v > 0) & (v < 1)
+        slope = self.swerve_offset_m * 0.5 * np.pi / self.swerve_ramp_m
+        dd = slope * (np.sin(np.pi * u) * rising - np.sin(np.pi * v) * falling)
+        return d, dd
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One scene's world: road, ego script, agents."""
+
+    kind: str
+    road: RoadPath
+    ego: Ego
+    agents: tuple[Agent, ...] = field(default_factory=tuple)
+
+    def ego_pose(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Times (T,) -> ego xy (T, 2) and yaw (T,), global frame."""
+        s = self.ego.s_at(t_s)
+        d, dd = self.ego.d_at(s)
+        xy, heading = self.road.pose(s, d)
+        return xy, heading + np.arctan(dd)
+
+    def agent_boxes(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Agents at one time -> centres (A, 3), sizes wlh (A, 3), yaws (A,), global frame."""
+        if not self.agents:
+            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
+        s = np.array([a.s_at(t_s) for a in self.agents])
+        d = np.array([a.d_m for a in self.agents])
+        xy, heading = self.road.pose(s, d)
+        yaw = heading + np.pi * np.array([a.oncoming for a in self.agents])
+        size = np.array([a.size_wlh for a in self.agents])
+        centre = np.concatenate([xy, size[:, 2:3] / 2], axis=1)
+        return centre, size, yaw
+
+
+_CAR = (1.9, 4.5, 1.6)
+_TRUCK = (2.5, 7.5, 3.0)
+_PEDESTRIAN = (0.7, 0.7, 1.75)
+_BARRIER = (0.5, 2.0, 1.0)
+
+
+def make_scenario(kind: str, rng: np.random.Generator, duration_s: float) -> Scenario:
+    """A scene of ``kind`` whose right trajectory follows from its 3D layout (lead car, obstacle, curve)."""
+    v0 = float(rng.uniform(5.0, 8.5))
+    length = v0 * (duration_s + 4) + 120.0
+    curvature = 0.0
+    if kind in ("curve_left", "curve_right"):
+        curvature = (1 if kind == "curve_left" else -1) / float(rng.uniform(25.0, 40.0))
+    road = RoadPath.from_curvature(length, float(rng.uniform(8.0, 25.0)), curvature)
+    agents: list[Agent] = []
+    ego = Ego(v0)
+    obstacle_s = v0 * duration_s * 0.45 + 15.0
+    if kind == "stop":
+        # A car stopped in the ego lane: the ego brakes to halt 6 m behind its rear bumper.
+        agents.append(Agent("stopped_car", "vehicle.car", _CAR, obstacle_s, 0.0, 0.0))
+        ego = Ego(v0, stop_s_m=obstacle_s - _CAR[1] / 2 - 6.0)
+    elif kind == "swerve":
+        # A parked truck blocks the ego lane: the ego passes it in the (empty) oncoming lane.
+        agents.append(Agent("parked_truck", "vehicle.truck", _TRUCK, obstacle_s, 0.0, 0.0))
+        ego = Ego(v0, swerve_center_s_m=obstacle_s)
+    elif kind == "follow":
+        agents.append(Agent("lead_car", "vehicle.car", _CAR, 16.0, 0.0, v0))
+    if kind != "swerve":
+        agents.append(Agent("oncoming_car", "vehicle.car", _CAR, float(rng.uniform(60, 110)), LANE_WIDTH_M,
+                            float(rng.uniform(4.0, 9.0)), oncoming=True))
+    for i, s in enumerate(np.sort(rng.uniform(5.0, length - 60.0, size=4))):
+        agents.append(Agent(f"parked_{i}", "vehicle.car", _CAR, float(s), -LANE_WIDTH_M / 2 - 2.2, 0.0))
+    for i in range(2):
+        agents.append(Agent(f"pedestrian_{i}", "human.pedestrian.adult", _PEDESTRIAN,
+                            float(rng.uniform(10, length - 60)), float(rng.choice([-7.0, 8.5])),
+                            float(rng.uniform(0.8, 1.5))))
+    agents.append(Agent("barrier", "movable_object.barrier", _BARRIER, float(rng.uniform(20, length - 60)),
+                        LANE_WIDTH_M * 1.5 + 1.5, 0.0))
+    return Scenario(kind, road, ego, tuple(agents))

@@ -1,0 +1,1 @@
+"""Read-out heads and their losses: small modules the experts compose; importing this package imports none."""

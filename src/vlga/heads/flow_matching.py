@@ -1,0 +1,43 @@
+"""Rectified-flow matching (pi0 convention: t = 1 is noise, t = 0 is data) and its Euler sampler."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from torch import Tensor
+
+
+def sample_time(batch_size: int, alpha: float, beta: float, t_min: float, device: torch.device) -> Tensor:
+    """(B,) t = t_min + (1 − t_min)·τ, τ ~ Beta(alpha, beta); Beta(1.5, 1) leans towards the noisy end."""
+    tau = torch.distributions.Beta(torch.tensor(alpha), torch.tensor(beta)).sample((batch_size,))
+    return (t_min + (1.0 - t_min) * tau).to(device)
+
+
+def interpolate(actions: Tensor, noise: Tensor, t: Tensor) -> Tensor:
+    """x_t = t·ε + (1 − t)·a; actions / noise (B, ...), t (B,)."""
+    t = t.reshape(-1, *([1] * (actions.ndim - 1)))
+    return t * noise + (1 - t) * actions
+
+
+def velocity_target(actions: Tensor, noise: Tensor) -> Tensor:
+    """u = dx_t/dt = ε − a."""
+    return noise - actions
+
+
+def masked_mse(pred: Tensor, target: Tensor, mask: Tensor) -> Tensor:
+    """pred / target (B, S, K), mask (B, S) bool -> mean squared error over the masked-in elements."""
+    weight = mask.to(pred.dtype)[..., None].expand_as(pred)
+    return ((pred.float() - target.float()).pow(2) * weight).sum() / weight.sum().clamp(min=1)
+
+
+def euler_sample(velocity: Callable[[Tensor, Tensor], Tensor], x_noise: Tensor, num_steps: int) -> Tensor:
+    """Integrate dx/dt = velocity(x, t (B,)) from t = 1 to 0: num_steps of x ← x + Δt·v, Δt = −1/num_steps."""
+    if num_steps < 1:
+        raise ValueError(f"num_sample_steps must be >= 1, got {num_steps}")
+    dt = -1.0 / num_steps
+    x = x_noise
+    for i in range(num_steps):
+        t = torch.full((x.shape[0],), 1.0 + i * dt, dtype=x.dtype, device=x.device)
+        x = x + dt * velocity(x, t)
+    return x

@@ -1,0 +1,157 @@
+"""The VLGA policy: experts from the registry, assembled into a MoT, run phase by phase.
+
+A *phase* is one joint MoT call. Leading experts whose parameters are all frozen run first, without autograd,
+into an immutable K/V prefix; the remaining experts run in one call over it. The mask is block
+lower-triangular, so this equals the single joint call (tested) while keeping frozen activations out of the
+autograd graph. Planning runs every expert but the planner once, then only the planner per sampling step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from vlga.experts import registry
+from vlga.experts.base import Expert, Stream
+from vlga.mot.assembler import KVPrefix, MoT, MoTConfig
+
+
+@dataclass
+class ExpertSpec:
+    """One entry of ``model.policy.experts``: a registered expert type and its config block."""
+
+    type: str
+    config: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class PolicyConfig:
+    """experts: ordered name -> spec (an expert may only see experts listed before it);
+    planner: the expert whose ``generate`` yields ``trajectory`` (B, 6, 2) at inference."""
+
+    experts: dict[str, ExpertSpec] = field(default_factory=dict)
+    mot: MoTConfig = field(default_factory=MoTConfig)
+    planner: str = "action"
+
+
+@dataclass
+class RunResult:
+    outputs: dict[str, dict[str, Tensor]]
+    streams: dict[str, Stream]
+
+
+class VLGAPolicy(nn.Module):
+    def __init__(self, config: PolicyConfig):
+        super().__init__()
+        self.config = config
+        built: dict[str, Expert] = {}
+        for name, spec in config.experts.items():
+            if isinstance(spec, Mapping):
+                spec = ExpertSpec(**spec)
+            built[name] = registry.build(name, spec.type, spec.config)
+        self.mot = MoT(built, config.mot)
+        if config.planner and config.planner not in built:
+            raise ValueError(f"model.policy.planner: '{config.planner}' is not among the configured experts "
+                             f"({', '.join(built)})")
+
+    @property
+    def experts(self) -> Mapping[str, Expert]:
+        return self.mot.experts
+
+    # --- phases ---------------------------------------------------------------------------------------
+    def _phases(self, names: list[str]) -> tuple[list[str], list[str]]:
+        frozen = []
+        for n in names:
+            if not self.experts[n].is_frozen():
+                break
+            frozen.append(n)
+        return frozen, names[len(frozen):]
+
+    def _run_phase(self, names: list[str], batch: Mapping[str, Any], upstream: dict, prefix: KVPrefix | None,
+                   keep_kv: bool, result: RunResult) -> KVPrefix | None:
+        streams = {n: self.experts[n].embed(batch, upstream) for n in names}
+        out = self.mot(streams, prefix=prefix, keep_kv=keep_kv)
+        for n in names:
+            read = self.experts[n].read(out.hidden[n], streams[n], batch)
+            result.outputs[n] = read
+            result.streams[n] = streams[n]
+            upstream[n] = read
+        return out.prefix
+
+    def run(self, batch: Mapping[str, Any], needed: set[str], split_frozen: bool = True) -> RunResult:
+        """Compute the experts ``needed`` (and what they see). With ``split_frozen`` the frozen leading
+        experts run without autograd as a prefix; without it everything is one joint call."""
+        names = self.mot.closure(needed)
+        result = RunResult({}, {})
+        upstream: dict[str, dict[str, Tensor]] = {}
+        prefix = None
+        frozen, rest = self._phases(names) if split_frozen else ([], names)
+        if frozen:
+            with torch.no_grad():
+                prefix = self._run_phase(frozen, batch, upstream, None, keep_kv=bool(rest), result=result)
+        if rest:
+            self._run_phase(rest, batch, upstream, prefix, keep_kv=False, result=result)
+        return result
+
+    def losses(self, batch: Mapping[str, Any], weights: Mapping[str, float]) -> tuple[Tensor, dict[str, Tensor]]:
+        """Weighted sum of the active ``<expert>.<loss>`` terms; experts no active loss needs do not run."""
+        active = {k: w for k, w in weights.items() if w}
+        needed = set()
+        for key in active:
+            name, _, loss = key.partition(".")
+            if name not in self.experts or loss not in self.experts[name].loss_names:
+                known = [f"{n}.{l}" for n, e in self.experts.items() for l in e.loss_names]
+                raise KeyError(f"loss_weights: unknown loss '{key}' (known: {', '.join(known)})")
+            needed.add(name)
+        result = self.run(batch, needed)
+        parts: dict[str, Tensor] = {}
+        for name in sorted(needed):
+            terms = self.experts[name].loss(result.outputs[name], result.streams[name], batch)
+            for loss, value in terms.items():
+                parts[f"{name}.{loss}"] = value
+        total = sum(active[k] * parts[k] for k in active if k in parts)
+        if not isinstance(total, Tensor):
+            raise ValueError(f"none of the active losses {sorted(active)} was produced for this batch")
+        return total, parts
+
+    # --- planning ---------------------------------------------------------------------------------------
+    def _encode(self, names: list[str], batch: Mapping[str, Any]) -> tuple[dict, KVPrefix | None, RunResult]:
+        result = RunResult({}, {})
+        upstream: dict[str, dict[str, Tensor]] = {}
+        prefix = self._run_phase(names, batch, upstream, None, keep_kv=True, result=result) if names else None
+        return upstream, prefix, result
+
+    @torch.no_grad()
+    def plan(self, batch: Mapping[str, Any], cached: bool = True) -> dict[str, Tensor]:
+        """Run the planner's ``generate``. With ``cached`` every other expert runs once into an immutable K/V
+        prefix and each sampling step runs the planner alone over it; without, each step recomputes them."""
+        name = self.config.planner
+        planner = self.experts[name]
+        others = [n for n in self.mot.closure({name}) if n != name]
+        upstream, prefix, result = self._encode(others, batch)
+
+        def step(overrides: Mapping[str, Any]) -> Mapping[str, Tensor]:
+            merged = {**batch, **overrides}
+            up, pre = (upstream, prefix) if cached else self._encode(others, merged)[:2]
+            stream = planner.embed(merged, up)
+            return planner.read(self.mot({name: stream}, prefix=pre).hidden[name], stream, merged)
+
+        generated = planner.generate(step, batch, upstream)
+        if generated is None:
+            raise ValueError(f"planner '{name}' does not implement generate()")
+        return {**{f"{n}.{k}": v for n, o in result.outputs.items() for k, v in o.items()}, **generated}
+
+
+def load_policy_config(path: str) -> PolicyConfig:
+    """A ``configs/model/*.yaml`` file (the ``model.policy`` block) as a typed :class:`PolicyConfig`."""
+    import yaml
+
+    from vlga.config import from_dict
+
+    with open(path) as f:
+        data = yaml.safe_load(f)
+    return from_dict(PolicyConfig, data, f"{path}")

@@ -1,0 +1,115 @@
+"""Stage freezing and EMA as Lightning callbacks: what trains in a stage is data in its YAML."""
+
+from __future__ import annotations
+
+import fnmatch
+
+import lightning.pytorch as pl
+import torch
+from lightning.pytorch.callbacks import Callback
+
+
+def expert_parameters(pl_module: pl.LightningModule):
+    """(name relative to the experts, parameter), e.g. ``geometry.layers.0.mlp.up_proj.weight``."""
+    for name, p in pl_module.policy.experts.named_parameters():
+        yield name, p
+
+
+def _always_frozen(pl_module: pl.LightningModule) -> tuple[str, ...]:
+    return tuple(f"{n}.{part}." for n, e in pl_module.policy.experts.items() for part in e.frozen_parts)
+
+
+class StageFreezing(Callback):
+    """Train exactly the parameters matching ``trainable`` (fnmatch over ``<expert>.<path>`` names); freeze
+    the rest. Experts' declared ``frozen_parts`` (pretrained feature sources) never train."""
+
+    def __init__(self, trainable: list[str]):
+        self.trainable = list(trainable)
+
+    def apply(self, pl_module: pl.LightningModule) -> None:
+        fixed = _always_frozen(pl_module)
+        hits = dict.fromkeys(self.trainable, 0)
+        for name, p in expert_parameters(pl_module):
+            matched = [pat for pat in self.trainable if fnmatch.fnmatchcase(name, pat)]
+            for pat in matched:
+                hits[pat] += 1
+            p.requires_grad_(bool(matched) and not name.startswith(fixed))
+        unused = [pat for pat, n in hits.items() if n == 0]
+        if unused:
+            experts = ", ".join(pl_module.policy.experts)
+            raise ValueError(f"StageFreezing.trainable: pattern '{unused[0]}' matches no parameter "
+                             f"(experts: {experts}; patterns look like 'geometry.*')")
+
+    def setup(self, trainer: pl.Trainer, pl_module: pl.LightningModule, stage: str) -> None:
+        self.apply(pl_module)
+
+
+class EMA(Callback):
+    """Exponential moving average of the *trainable* parameters only.
+
+    Lightning's WeightAveraging deep-copies the whole module, which would duplicate the frozen VLM and geometry
+    backbone (16 GB at 8B); this keeps one shadow tensor per trainable parameter. The momentum ramps linearly
+    from 1 (copy) to ``momentum`` over ``warmup_steps`` optimizer steps (paper: 2e-4, 2000). Validation, test
+    and export use the averaged weights.
+    """
+
+    def __init__(self, momentum: float = 2e-4, warmup_steps: int = 2000):
+        self.momentum = momentum
+        self.warmup_steps = warmup_steps
+        self.shadow: dict[str, torch.Tensor] | None = None
+        self._backup: dict[str, torch.Tensor] | None = None
+        self._last_step = -1
+
+    def momentum_at(self, step: int) -> float:
+        ramp = max(0.0, 1.0 - step / max(1, self.warmup_steps))
+        return self.momentum + (1.0 - self.momentum) * ramp
+
+    def on_fit_start(self, trainer, pl_module):
+        if self.shadow is None:
+            self.shadow = {n: p.detach().clone() for n, p in expert_parameters(pl_module) if p.requires_grad}
+        self._last_step = trainer.global_step
+
+    @torch.no_grad()
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        if trainer.global_step == self._last_step:  # accumulating: no optimizer step yet
+            return
+        self._last_step = trainer.global_step
+        m = self.momentum_at(trainer.global_step - 1)
+        params = dict(expert_parameters(pl_module))
+        for n, s in self.shadow.items():
+            s.lerp_(params[n].detach(), m)
+
+    def _swap(self, pl_module) -> None:
+        shadow = self.shadow if self.shadow is not None else getattr(pl_module, "loaded_ema", None)
+        if not shadow:
+            return
+        params = dict(expert_parameters(pl_module))
+        with torch.no_grad():
+            if self._backup is None:
+                self._backup = {n: params[n].detach().clone() for n in shadow}
+                for n, s in shadow.items():
+                    params[n].copy_(s)
+            else:
+                for n, b in self._backup.items():
+                    params[n].copy_(b)
+                self._backup = None
+
+    on_validation_start = on_validation_end = lambda self, trainer, pl_module: self._swap(pl_module)
+    on_test_start = on_test_end = lambda self, trainer, pl_module: self._swap(pl_module)
+    on_predict_start = on_predict_end = lambda self, trainer, pl_module: self._swap(pl_module)
+
+    def on_save_checkpoint(self, trainer, pl_module, checkpoint):
+        if self.shadow is not None:
+            checkpoint["vlga_ema"] = {n: t.detach().cpu() for n, t in self.shadow.items()}
+
+    def state_dict(self):
+        return {"last_step": self._last_step}
+
+    def load_state_dict(self, state_dict):
+        self._last_step = state_dict.get("last_step", -1)
+
+    def on_load_checkpoint(self, trainer, pl_module, checkpoint):
+        ema = checkpoint.get("vlga_ema")
+        if ema is not None:
+            device = next(pl_module.parameters()).device
+            self.shadow = {n: t.to(device).clone() for n, t in ema.items()}

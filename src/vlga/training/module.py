@@ -1,0 +1,151 @@
+"""The one LightningModule: the assembled policy, the stage's loss weights, evaluation under both protocols."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import lightning.pytorch as pl
+import torch
+
+from vlga.checkpoints import load_weights
+from vlga.policy import PolicyConfig, VLGAPolicy
+from vlga.training.optim import OptimizerConfig, build_optimizer
+
+EGO_SOURCES = ("gt", "predicted")
+
+
+class VLGAModule(pl.LightningModule):
+    """policy: the expert table (``configs/model/*.yaml``); loss_weights: ``<expert>.<loss>`` -> weight, the
+    stage's objective (geometry: ``geometry.pointmap: 1.0``; joint: ``action.flow: 1.0`` + 0.1 pointmap);
+    init_from: weights to start from (a ``.ckpt``, an exported ``.safetensors`` or a run directory, whose
+    latest ``last.ckpt`` is used); eval_ego_sources: ego-status protocols evaluated by ``vlga test``."""
+
+    def __init__(self, policy: PolicyConfig, loss_weights: dict[str, float],
+                 optimizer: OptimizerConfig | None = None, init_from: str | None = None,
+                 eval_ego_sources: list[str] | None = None, report_dir: str | None = None):
+        super().__init__()
+        optimizer = optimizer or OptimizerConfig()
+        self.save_hyperparameters({
+            "policy": _plain(policy), "loss_weights": dict(loss_weights), "optimizer": _plain(optimizer),
+            "init_from": init_from, "eval_ego_sources": eval_ego_sources, "report_dir": report_dir})
+        self.policy = VLGAPolicy(policy if isinstance(policy, PolicyConfig) else _policy_from_dict(policy))
+        self.loss_weights = dict(loss_weights)
+        self.optimizer_config = optimizer
+        self.eval_ego_sources = list(eval_ego_sources or EGO_SOURCES)
+        for source in self.eval_ego_sources:
+            if source not in EGO_SOURCES:
+                raise ValueError(f"model.eval_ego_sources: unknown '{source}' (choose from {', '.join(EGO_SOURCES)})")
+        self.report_dir = report_dir
+        self.loaded_ema: dict[str, torch.Tensor] | None = None
+        self._metrics = None
+        if init_from:
+            load_weights(self.policy, init_from)
+
+    # --- data statistics ------------------------------------------------------------------------------
+    def setup(self, stage: str) -> None:
+        dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
+        planner = self.policy.experts.get(self.policy.config.planner) if self.policy.config.planner else None
+        if dm is not None and hasattr(dm, "action_stats") and hasattr(planner, "set_action_stats"):
+            stats = dm.action_stats()
+            planner.set_action_stats(stats["mean"], stats["std"])
+
+    # --- training -----------------------------------------------------------------------------------
+    def training_step(self, batch: dict[str, Any], batch_idx: int) -> torch.Tensor:
+        total, parts = self.policy.losses(batch, self.loss_weights)
+        bs = batch["images"].shape[0]
+        self.log("train/loss", total, prog_bar=True, batch_size=bs)
+        for k, v in parts.items():
+            self.log(f"train/{k}", v, batch_size=bs)
+        return total
+
+    def validation_step(self, batch: dict[str, Any], batch_idx: int) -> None:
+        total, parts = self.policy.losses(batch, self.loss_weights)
+        bs = batch["images"].shape[0]
+        self.log("val/loss", total, prog_bar=True, batch_size=bs, sync_dist=True)
+        for k, v in parts.items():
+            self.log(f"val/{k}", v, batch_size=bs, sync_dist=True)
+
+    def configure_optimizers(self):
+        total = self.trainer.estimated_stepping_batches if self._trainer is not None else 1
+        return build_optimizer(self, self.optimizer_config, int(total))
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        self.loaded_ema = checkpoint.get("vlga_ema")
+
+    # --- evaluation -----------------------------------------------------------------------------------
+    def _planning_metrics(self):
+        if self._metrics is None:
+            from vlga.metrics import PlanningMetrics
+
+            self._metrics = torch.nn.ModuleDict({
+                src: torch.nn.ModuleDict({p: PlanningMetrics(protocol=p) for p in ("stp3", "uniad")})
+                for src in self.eval_ego_sources}).to(self.device)
+        return self._metrics
+
+    def plan(self, batch: dict[str, Any], ego_status_source: str = "gt") -> torch.Tensor:
+        """(B, 6, 2) planned waypoints, metres, current LIDAR_TOP frame."""
+        planner = self.policy.experts[self.policy.config.planner]
+        previous = planner.ego_status_source
+        planner.ego_status_source = ego_status_source
+        try:
+            return self.policy.plan(batch)["trajectory"]
+        finally:
+            planner.ego_status_source = previous
+
+    def test_step(self, batch: dict[str, Any], batch_idx: int) -> None:
+        metrics = self._planning_metrics()
+        for source in self.eval_ego_sources:
+            pred = self.plan(batch, source)
+            for metric in metrics[source].values():
+                metric.update(pred.float(), batch["ego_fut_traj"], batch["ego_fut_mask"], batch["occupancy"])
+
+    def on_test_epoch_end(self) -> None:
+        metrics = self._planning_metrics()
+        results = {}
+        for source, per_protocol in metrics.items():
+            label = "with ego status" if source == "gt" else "without ego status"
+            results[label] = {}
+            for protocol, metric in per_protocol.items():
+                values = {k: float(v) for k, v in metric.compute().items()}
+                results[label][protocol] = values
+                for k, v in values.items():
+                    self.log(f"test/{source}/{protocol}/{k}", v, sync_dist=False)
+                metric.reset()
+        if self.trainer.is_global_zero:
+            from vlga.metrics.report import planning_table, write_report
+
+            print("\n" + planning_table(results))
+            out = Path(self.report_dir or self._report_directory())
+            paths = write_report(results, out)
+            print(f"planning metrics written to {paths[0]} and {paths[1]}")
+
+    def _report_directory(self) -> str:
+        ckpt = getattr(self.trainer, "ckpt_path", None)
+        if ckpt:
+            return str(Path(ckpt).parent)
+        return self.trainer.log_dir or self.trainer.default_root_dir
+
+    def predict_step(self, batch: dict[str, Any], batch_idx: int) -> dict[str, Any]:
+        out = {"sample_token": batch.get("sample_token")}
+        for source in self.eval_ego_sources:
+            out[f"trajectory_{source}"] = self.plan(batch, source).float().cpu()
+        return out
+
+
+def _plain(obj: Any) -> Any:
+    """Hyper-parameters as plain containers, so checkpoints load with ``weights_only=True``."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    return obj
+
+
+def _policy_from_dict(d: dict[str, Any]) -> PolicyConfig:
+    from vlga.config import from_dict
+
+    return from_dict(PolicyConfig, d, "model.policy")

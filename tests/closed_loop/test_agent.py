@@ -1,0 +1,129 @@
+"""VLGAAgent end to end without CARLA: a synthetic sensor dict, a fake planner with a known trajectory."""
+
+import math
+import sys
+import types
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from vlga.closed_loop import VLGAAgent, get_entry_point
+from vlga.closed_loop.control import VehicleControl
+from vlga.closed_loop.geo import GeoReference, compass_to_yaw, world_to_vlga
+from vlga.config import ConfigError
+
+GEO = GeoReference(lat_ref=42.0, lon_ref=2.0)
+EGO_XY = np.array([100.0, 50.0])
+EGO_YAW_DEG = 30.0
+LANEFOLLOW = 4
+
+
+class FakePlanner:
+    def __init__(self, traj):
+        self.traj = torch.as_tensor(traj, dtype=torch.float32)[None]
+        self.calls = []
+
+    def plan(self, batch, ego_status_source):
+        self.calls.append((batch, ego_status_source, torch.is_autocast_enabled("cpu")))
+        return self.traj
+
+
+def _world(forward, right):
+    """World point at (forward, right) metres of the ego pose used throughout."""
+    c, s = math.cos(math.radians(EGO_YAW_DEG)), math.sin(math.radians(EGO_YAW_DEG))
+    return EGO_XY + np.array([forward * c - right * s, forward * s + right * c])
+
+
+def _agent(tmp_path, monkeypatch, traj, route_fr, **cfg):
+    planner = FakePlanner(traj)
+    policy = types.ModuleType("vlga.policy")
+    policy.load_planner = lambda config, checkpoint: planner
+    monkeypatch.setitem(sys.modules, "vlga.policy", policy)
+    lines = ["planner_config: model.yaml", "checkpoint: model.safetensors", "device: cpu",
+             "image_size: [18, 32]", *(f"{k}: {v}" for k, v in cfg.items())]
+    (tmp_path / "agent.yaml").write_text("\n".join(lines) + "\n")
+    agent = VLGAAgent("localhost", 2000)
+    agent.setup(str(tmp_path / "agent.yaml"))
+    points = [_world(f, r) for f, r in [(0.0, 0.0), *route_fr]]
+    gps = [({"lat": GEO.to_gnss(*p)[0], "lon": GEO.to_gnss(*p)[1], "z": 0.0}, LANEFOLLOW) for p in points]
+    world = [(SimpleNamespace(location=SimpleNamespace(x=p[0], y=p[1], z=0.0)), LANEFOLLOW) for p in points]
+    agent.set_global_plan(gps, world)
+    return agent, planner
+
+
+def _input(ego_xy=EGO_XY, speed=5.0):
+    lat, lon = GEO.to_gnss(*ego_xy)
+    compass = math.radians(EGO_YAW_DEG) + math.pi / 2
+    data = {cam: (0, np.full((90, 160, 4), 128, np.uint8)) for cam in
+            ("CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_FRONT_LEFT", "CAM_BACK", "CAM_BACK_LEFT", "CAM_BACK_RIGHT")}
+    data["GPS"] = (0, np.array([lat, lon, 0.0]))
+    data["IMU"] = (0, np.array([0.3, 0.1, 9.8, 0.0, 0.0, 0.05, compass]))
+    data["SPEED"] = (0, {"speed": speed})
+    return data
+
+
+STRAIGHT = [(0.0, 5.0 * k) for k in range(1, 7)]
+AHEAD = [(10.0 * k, 0.0) for k in range(1, 8)]
+
+
+def test_straight_fast_plan_gives_throttle_and_no_steer(tmp_path, monkeypatch):
+    agent, planner = _agent(tmp_path, monkeypatch, STRAIGHT, AHEAD)
+    control = agent.run_step(_input(), 0.0)
+    assert isinstance(control, VehicleControl) and get_entry_point() == "VLGAAgent"
+    assert control.throttle > 0 and control.brake == 0.0 and control.steer == pytest.approx(0.0, abs=1e-9)
+    batch, source, bf16 = planner.calls[0]
+    assert source == "sensors" and bf16
+    assert batch["images"].shape == (1, 6, 3, 18, 32) and batch["images"].dtype == torch.uint8
+    assert batch["intrinsics"].shape == (1, 6, 3, 3) and batch["cam_to_lidar"].shape == (1, 6, 4, 4)
+    assert batch["command"].item() == 2 and batch["command_b2d"].item() == 3
+    # Next route point: 10 m straight ahead of the GNSS (= LiDAR) position.
+    np.testing.assert_allclose(batch["target_point"][0].numpy(), [0.0, 10.0], atol=1e-4)
+    np.testing.assert_allclose(batch["ego_velocity"][0].numpy(), [0.0, 5.0])
+    np.testing.assert_allclose(batch["ego_accel"][0].numpy(), [0.1, 0.3], atol=1e-6)
+    assert batch["ego_yaw_rate"].item() == pytest.approx(-0.05)
+    assert not batch["ego_past_mask"].any()
+
+
+def test_past_waypoints_accumulate(tmp_path, monkeypatch):
+    agent, planner = _agent(tmp_path, monkeypatch, STRAIGHT, AHEAD)
+    agent.run_step(_input(), 0.0)
+    agent.run_step(_input(_world(2.5, 0.0)), 0.5)
+    batch = planner.calls[1][0]
+    assert batch["ego_past_mask"][0].tolist() == [False, False, False, True]
+    np.testing.assert_allclose(batch["ego_past_traj"][0, 3].numpy(), [0.0, -2.5], atol=1e-4)
+
+
+def test_right_plan_steers_right(tmp_path, monkeypatch):
+    right = [(0.5, 2.0), (1.5, 3.5), (3.0, 4.5), (5.0, 5.0), (7.0, 5.2), (9.0, 5.3)]
+    route_right = [(3.0, 3.0), (5.0, 9.0), (5.0, 19.0)]
+    agent, _ = _agent(tmp_path, monkeypatch, right, route_right)
+    assert agent.run_step(_input(), 0.0).steer > 0.1
+
+
+def test_zero_plan_brakes_and_without_ego_status_zeroes_it(tmp_path, monkeypatch):
+    agent, planner = _agent(tmp_path, monkeypatch, np.zeros((6, 2)), AHEAD, ego_status_source="none",
+                            dtype="float32")
+    control = agent.run_step(_input(), 0.0)
+    assert control.brake == 1.0 and control.throttle == 0.0
+    batch, source, bf16 = planner.calls[0]
+    assert source == "none" and not bf16
+    assert not batch["ego_velocity"].any() and not batch["ego_accel"].any()
+    assert batch["ego_yaw_rate"].item() == 0
+
+
+def test_bad_config_is_one_line(tmp_path, monkeypatch):
+    with pytest.raises(ConfigError, match=r"agent\.yaml\.ego_status_source: 'gt' is not one of"):
+        _agent(tmp_path, monkeypatch, STRAIGHT, AHEAD, ego_status_source="gt")
+
+
+def test_geo_reference_round_trip_and_frames():
+    lat, lon = GEO.to_gnss(1234.5, -987.6)
+    recovered = GeoReference.from_pair(1234.5, -987.6, lat, lon)
+    assert recovered.lat_ref == pytest.approx(42.0, abs=1e-9)
+    assert recovered.lon_ref == pytest.approx(2.0, abs=1e-9)
+    np.testing.assert_allclose(recovered.to_xy(lat, lon), [1234.5, -987.6], atol=1e-6)
+    # Compass 90 deg (east) is CARLA yaw 0; a point 1 m along CARLA +y is then 1 m to the right.
+    assert compass_to_yaw(math.pi / 2) == 0.0
+    np.testing.assert_allclose(world_to_vlga(np.array([0.0, 1.0]), np.zeros(2), 0.0), [1.0, 0.0])

@@ -1,0 +1,80 @@
+"""DataModule batches, device-side image conversion, collate padding, action statistics, box cap."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from vlga.data.collate import collate_samples
+from vlga.data.datamodule import NuScenesDataModule
+
+
+@pytest.fixture(scope="module")
+def datamodule(tiny_synth, tmp_path_factory):
+    dm = NuScenesDataModule(root=str(tiny_synth), version="v1.0-mini", image_size=(28, 50), num_sweeps=1,
+                            batch_size=2, cache_dir=str(tmp_path_factory.mktemp("cache")), max_boxes=64)
+    dm.setup("fit")
+    return dm
+
+
+def test_batch_layout(datamodule):
+    batch = next(iter(datamodule.val_dataloader()))
+    assert batch["images"].dtype == torch.uint8 and batch["images"].shape == (2, 6, 3, 28, 50)
+    assert batch["pointmap"].shape == (2, 6, 28, 50, 3) and batch["pointmap_valid"].dtype == torch.bool
+    assert batch["intrinsics"].shape == (2, 6, 3, 3) and batch["cam_to_lidar"].shape == (2, 6, 4, 4)
+    assert batch["ego_fut_traj"].shape == (2, 6, 2) and batch["ego_past_mask"].shape == (2, 4)
+    assert batch["command"].shape == (2,) and batch["command"].dtype == torch.int64
+    assert batch["ego_yaw_rate"].shape == (2,) and batch["occupancy"].shape == (2, 6, 200, 200)
+    m = batch["gt_boxes"].shape[1]
+    assert batch["gt_fut_boxes"].shape == (2, 6, m, 9) and batch["gt_boxes_mask"].shape == (2, m)
+    assert len(batch["sample_token"]) == 2
+    # The pointmap is zero exactly where invalid.
+    assert not batch["pointmap"][~batch["pointmap_valid"]].any()
+    images_u8 = batch["images"].clone()
+    out = datamodule.on_after_batch_transfer(batch, 0)
+    assert out["images"].dtype == torch.float32
+    assert torch.allclose(out["images"] * 255.0, images_u8.float())
+
+
+def test_collate_pads_boxes_with_masks():
+    def item(m):
+        return {"gt_boxes": torch.ones(m, 9), "gt_labels": torch.full((m,), 3), "gt_instance": torch.arange(m),
+                "gt_fut_boxes": torch.ones(6, m, 9), "gt_fut_boxes_mask": torch.ones(6, m, dtype=torch.bool),
+                "command": torch.tensor(2), "sample_token": f"s{m}", "scene_token": "x"}
+
+    batch = collate_samples([item(1), item(3)])
+    assert batch["gt_boxes_mask"].tolist() == [[True, False, False], [True, True, True]]
+    assert batch["gt_instance"].tolist() == [[0, -1, -1], [0, 1, 2]]
+    assert batch["gt_boxes"][0, 1:].abs().sum() == 0 and not batch["gt_fut_boxes_mask"][0, :, 1:].any()
+    assert batch["sample_token"] == ["s1", "s3"] and batch["command"].tolist() == [2, 2]
+
+
+def test_action_stats_match_deltas_of_the_train_split(datamodule):
+    deltas = []
+    ds = datamodule.datasets["train"]
+    for i in range(len(ds)):
+        traj, mask = ds[i]["ego_fut_traj"].numpy(), ds[i]["ego_fut_mask"].numpy()
+        previous = np.zeros(2)
+        for step in range(6):
+            if not mask[step]:
+                break
+            deltas.append(traj[step] - previous)
+            previous = traj[step]
+    deltas = np.array(deltas)
+    stats = datamodule.action_stats()
+    np.testing.assert_allclose(stats["mean"].numpy(), deltas.mean(0), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(stats["std"].numpy(), deltas.std(0), rtol=1e-4, atol=1e-5)
+    assert stats["mean"][1] > 1.0   # the ego drives forward (+y)
+
+
+def test_max_boxes_keeps_the_nearest(tiny_synth, tmp_path):
+    dm = NuScenesDataModule(root=str(tiny_synth), version="v1.0-mini", image_size=(14, 25), num_sweeps=0,
+                            cache_dir=str(tmp_path), max_boxes=2)
+    full = NuScenesDataModule(root=str(tiny_synth), version="v1.0-mini", image_size=(14, 25), num_sweeps=0,
+                              cache_dir=str(tmp_path), max_boxes=1000)
+    capped, every = dm._dataset("val")[2], full._dataset("val")[2]
+    dist = torch.hypot(every["gt_boxes"][:, 0], every["gt_boxes"][:, 1])
+    assert len(every["gt_boxes"]) > 2 and len(capped["gt_boxes"]) == 2
+    assert set(capped["gt_instance"].tolist()) == set(every["gt_instance"][dist.argsort()[:2]].tolist())
+    assert capped["gt_fut_boxes"].shape[1] == 2

@@ -1,0 +1,86 @@
+"""The registry resolves through real entry-point metadata: a pip-installed plugin, conflicts, failures."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from vlga import experts
+from vlga.experts import ExpertRegistryError
+
+FIXTURE = Path(__file__).parents[1] / "fixtures" / "vlga_plugin_demo"
+
+
+def write_dist(site: Path, name: str, entry_points: str) -> None:
+    info = site / f"{name.replace('-', '_')}-0.1.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(entry_points)
+
+
+@pytest.fixture
+def site(tmp_path, monkeypatch):
+    path = tmp_path / "site"
+    path.mkdir()
+    monkeypatch.syspath_prepend(str(path))
+    return path
+
+
+@pytest.fixture(scope="session")
+def installed_plugin(tmp_path_factory):
+    """A real `pip install` of the fixture package into a private target directory."""
+    target = tmp_path_factory.mktemp("plugin_site")
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
+                    "--no-index", "--target", str(target), str(FIXTURE)], check=True)
+    return target
+
+
+def test_builtins_are_discovered_from_metadata_without_import():
+    names = {e.name: e for e in experts.available()}
+    for builtin in ("understanding", "perception", "geometry", "action"):
+        assert names[builtin].origin == "vlga"
+    assert "vlga.experts.action" in names["action"].target
+
+
+def test_unknown_name_lists_available_and_how_to_register():
+    with pytest.raises(ExpertRegistryError) as err:
+        experts.get("lidar_expert")
+    msg = str(err.value)
+    assert "unknown expert 'lidar_expert'" in msg and "action" in msg and "vlga.experts" in msg
+    assert "\n" not in msg
+
+
+def test_pip_installed_plugin_registers_and_builds(installed_plugin, monkeypatch):
+    monkeypatch.syspath_prepend(str(installed_plugin))
+    entry = {e.name: e for e in experts.available()}["route_memory"]
+    assert entry.origin == "vlga-plugin-demo"
+    cls = experts.get("route_memory")
+    expert = experts.build("memory", "route_memory", {"hidden_size": 32, "num_queries": 3})
+    assert isinstance(expert, cls) and expert.queries.shape == (3, 32)
+
+
+def test_two_distributions_claiming_one_name(site):
+    write_dist(site, "alpha-experts", "[vlga.experts]\nplanner = alpha.mod:Planner\n")
+    write_dist(site, "beta-experts", "[vlga.experts]\nplanner = beta.mod:Planner\n")
+    with pytest.raises(ExpertRegistryError, match="alpha-experts.*beta-experts|beta-experts.*alpha-experts"):
+        experts.get("planner")
+
+
+def test_plugin_that_fails_to_import_names_itself(site):
+    write_dist(site, "broken-experts", "[vlga.experts]\nbroken = vlga_no_such_module.x:Broken\n")
+    with pytest.raises(ExpertRegistryError, match=r"'broken' from broken-experts .*ModuleNotFoundError"):
+        experts.get("broken")
+
+
+def test_plugin_that_is_not_an_expert(site):
+    write_dist(site, "odd-experts", "[vlga.experts]\nodd = collections:OrderedDict\n")
+    with pytest.raises(ExpertRegistryError, match="not a subclass of vlga.experts.Expert"):
+        experts.get("odd")
+
+
+def test_bad_config_key_is_named():
+    from vlga.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"model.experts.act.config: unknown key 'hiden_size'"):
+        experts.build("act", "action", {"hiden_size": 3})

@@ -1,0 +1,67 @@
+import math
+
+import pytest
+import torch
+
+from vlga.heads.detection import box_residual
+from vlga.heads.focal_loss import focal_class_cost, sigmoid_focal_loss
+from vlga.heads.matching import hungarian_match
+from vlga.heads.set_loss import set_loss
+
+
+def test_hungarian_picks_the_obvious_assignment():
+    cost = torch.tensor([[9.0, 0.1, 9.0], [9.0, 9.0, 9.0], [0.2, 9.0, 9.0], [9.0, 9.0, 0.3]])
+    q, g = hungarian_match(cost)
+    assert dict(zip(g.tolist(), q.tolist())) == {0: 2, 1: 0, 2: 3}
+
+
+def test_hungarian_prefers_the_global_optimum_over_greedy():
+    # Greedy would take (0, 0) = 1 and then pay 10; the optimum is 2 + 2.
+    cost = torch.tensor([[1.0, 2.0], [2.0, 10.0]])
+    q, g = hungarian_match(cost)
+    assert dict(zip(g.tolist(), q.tolist())) == {0: 1, 1: 0}
+
+
+def test_focal_cost_is_the_difference_of_focal_losses():
+    logits = torch.randn(5, 4)
+    labels = torch.tensor([2, 0])
+    cost = focal_class_cost(logits, labels)
+    for m, c in enumerate(labels.tolist()):
+        pos = sigmoid_focal_loss(logits[:, c], torch.ones(5))
+        neg = sigmoid_focal_loss(logits[:, c], torch.zeros(5))
+        assert torch.allclose(cost[:, m], pos - neg, atol=1e-5)
+
+
+def test_set_loss_is_zero_for_a_permuted_exact_prediction_and_exact_for_an_offset():
+    gt = torch.tensor(
+        [[[1.0, 2.0, 0, 1, 1, 1, 0.5, 0, 0], [10.0, -3.0, 0, 2, 4, 1.5, -1.0, 1, 0], [0.0] * 9]]
+    )
+    mask = torch.tensor([[True, True, False]])
+    labels = torch.tensor([[1, 3, 0]])
+    preds = torch.full((1, 4, 9), 50.0)
+    preds[0, 3], preds[0, 0] = gt[0, 0], gt[0, 1]
+    logits = torch.zeros(1, 4, 5)
+    assert set_loss(logits, preds, labels, gt, mask, 0.0, 1.0, box_residual).item() == pytest.approx(
+        0.0, abs=1e-6
+    )
+    preds[0, 0, 0] += 1.0
+    assert set_loss(logits, preds, labels, gt, mask, 0.0, 1.0, box_residual).item() == pytest.approx(0.5)
+    # Classification part: focal of all-zero logits with two positives, over two objects.
+    expected = (
+        sigmoid_focal_loss(torch.zeros(1), torch.ones(1)) * 2
+        + sigmoid_focal_loss(torch.zeros(1), torch.zeros(1)) * (4 * 5 - 2)
+    ).item() / 2
+    assert set_loss(logits, preds, labels, gt, mask, 1.0, 0.0).item() == pytest.approx(expected, rel=1e-5)
+
+
+def test_yaw_residual_wraps():
+    a = torch.zeros(9)
+    b = torch.zeros(9)
+    a[6], b[6] = 3.1, -3.1
+    assert box_residual(a, b)[6].item() == pytest.approx(2 * math.pi - 6.2, abs=1e-5)
+
+
+def test_more_objects_than_queries_match_the_cheapest():
+    cost = torch.tensor([[5.0, 0.5, 9.0], [0.1, 7.0, 8.0]])
+    q, g = hungarian_match(cost)
+    assert dict(zip(g.tolist(), q.tolist())) == {0: 1, 1: 0}
