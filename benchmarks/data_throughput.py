@@ -39,19 +39,23 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="vlga-bench-") as tmp:
         tmp_dir = Path(tmp)
         start = time.perf_counter()
-        root = generate(tmp_dir / "synth", SynthConfig(num_scenes=args.scenes, val_scenes=max(1, args.scenes // 4)))
+        root = generate(
+            tmp_dir / "synth", SynthConfig(num_scenes=args.scenes, val_scenes=max(1, args.scenes // 4))
+        )
         synth_s = time.perf_counter() - start
-        manifest = prepare(root, DEMO_VERSION, tmp_dir / "prepared", workers=args.workers, config=config,
-                           progress=False)
+        manifest = prepare(
+            root, DEMO_VERSION, tmp_dir / "prepared", workers=args.workers, config=config, progress=False
+        )
         n = manifest["counts"]["samples"]
         prepare_rate = n / manifest["seconds"]
-        resumed = prepare(root, DEMO_VERSION, tmp_dir / "prepared", workers=args.workers, config=config,
-                          progress=False)
+        resumed = prepare(
+            root, DEMO_VERSION, tmp_dir / "prepared", workers=args.workers, config=config, progress=False
+        )
         resume_rate = n / resumed["seconds"]
         prepared = NuScenesDataset(None, DEMO_VERSION, "train", config, prepared_dir=tmp_dir / "prepared")
         raw = NuScenesDataset(root, DEMO_VERSION, "train", config, cache_root=tmp_dir / "cache")
-        raw_rate = _loader_rate(raw, args.batch_size, 0)      # first pass builds every sample
-        cached_rate = _loader_rate(raw, args.batch_size, 0)   # second pass reads the on-the-fly cache
+        raw_rate = _loader_rate(raw, args.batch_size, 0)  # first pass builds every sample
+        cached_rate = _loader_rate(raw, args.batch_size, 0)  # second pass reads the on-the-fly cache
         prepared_rate = _loader_rate(prepared, args.batch_size, 0)
         size_mb = sum(p.stat().st_size for p in (tmp_dir / "prepared").rglob("*.safetensors")) / n / 1e6
     rows = [
@@ -66,11 +70,16 @@ def main() -> None:
     print(f"{'stage':<{width}}  {'setting':<14}  rate")
     for stage, setting, rate in rows:
         print(f"{stage:<{width}}  {setting:<14}  {rate}")
-    print(f"prepared size: {size_mb:.2f} MB/sample at {args.image_size[0]}x{args.image_size[1]}, "
-          f"{args.num_sweeps} sweeps")
-    print(f"RESULT samples={n} synth_s={synth_s:.2f} prepare_sps={prepare_rate:.2f} resume_sps={resume_rate:.2f} "
-          f"loader_raw_sps={raw_rate:.2f} loader_cached_sps={cached_rate:.2f} loader_prepared_sps={prepared_rate:.2f} "
-          f"prepared_mb_per_sample={size_mb:.3f}")
+    print(
+        f"prepared size: {size_mb:.2f} MB/sample at {args.image_size[0]}x{args.image_size[1]}, "
+        f"{args.num_sweeps} sweeps"
+    )
+    print(
+        f"RESULT samples={n} synth_s={synth_s:.2f} prepare_sps={prepare_rate:.2f} "
+        f"resume_sps={resume_rate:.2f} loader_raw_sps={raw_rate:.2f} loader_cached_sps={cached_rate:.2f} "
+        f"loader_prepared_sps={prepared_rate:.2f} "
+        f"prepared_mb_per_sample={size_mb:.3f}"
+    )
 
 
 if __name__ == "__main__":

@@ -45,7 +45,7 @@ def main() -> None:
     policy = VLGAPolicy(load_policy_config(args.config)).eval()
     batch = example_batch(policy, args.batch_size)
     geometry, planner = "geometry", policy.config.planner
-    steps = policy.experts[planner].config.num_steps
+    steps = policy.experts[planner].config.num_sample_steps
 
     policy.requires_grad_(False)
     cached = best_of(lambda: policy.plan(batch, cached=True), args.repeats)

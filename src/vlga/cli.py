@@ -104,7 +104,9 @@ def build_cli(args: list[str], run: bool = True):
         def before_predict(self) -> None:
             self._find_checkpoint()
 
-    return VLGACLI(VLGAModule, NuScenesDataModule, args=args, run=run, seed_everything_default=0,
+    # Passing the process's own argv explicitly makes LightningCLI warn about a double source.
+    args_or_none = None if args == sys.argv[1:] else args
+    return VLGACLI(VLGAModule, NuScenesDataModule, args=args_or_none, run=run, seed_everything_default=0,
                    save_config_kwargs={"overwrite": True}, parser_kwargs={"exit_on_error": False})
 
 

@@ -32,6 +32,8 @@ def _coerce(tp: Any, value: Any, where: str) -> Any:
     args = typing.get_args(tp)
     if dataclasses.is_dataclass(tp) and isinstance(value, Mapping):
         return from_dict(tp, value, where)
+    if origin is dict and isinstance(value, Mapping) and len(args) == 2:
+        return {k: _coerce(args[1], v, f"{where}.{k}") for k, v in value.items()}
     if origin in (list, tuple) and isinstance(value, (list, tuple)):
         inner = args[0] if args else Any
         items = [_coerce(inner, v, f"{where}[{i}]") for i, v in enumerate(value)]

@@ -31,11 +31,13 @@ class ExpertSpec:
 @dataclass
 class PolicyConfig:
     """experts: ordered name -> spec (an expert may only see experts listed before it);
-    planner: the expert whose ``generate`` yields ``trajectory`` (B, 6, 2) at inference."""
+    planner: the expert whose ``generate`` yields ``trajectory`` (B, 6, 2) at inference;
+    drop_experts: experts left out of this build and out of every ``sees`` list (ablations, e.g. no G)."""
 
     experts: dict[str, ExpertSpec] = field(default_factory=dict)
     mot: MoTConfig = field(default_factory=MoTConfig)
     planner: str = "action"
+    drop_experts: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -48,11 +50,22 @@ class VLGAPolicy(nn.Module):
     def __init__(self, config: PolicyConfig):
         super().__init__()
         self.config = config
+        unknown = [n for n in config.drop_experts if n not in config.experts]
+        if unknown or config.planner in config.drop_experts:
+            raise ValueError(f"model.policy.drop_experts: cannot drop '{(unknown or [config.planner])[0]}' "
+                             f"(configured: {', '.join(config.experts)}; the planner cannot be dropped)")
         built: dict[str, Expert] = {}
         for name, spec in config.experts.items():
+            if name in config.drop_experts:
+                continue
             if isinstance(spec, Mapping):
                 spec = ExpertSpec(**spec)
-            built[name] = registry.build(name, spec.type, spec.config)
+            block = dict(spec.config)
+            if "sees" in block:
+                block["sees"] = [s for s in block["sees"] if s not in config.drop_experts]
+            expert = registry.build(name, spec.type, block)
+            expert.config.sees = [s for s in expert.config.sees if s not in config.drop_experts]
+            built[name] = expert
         self.mot = MoT(built, config.mot)
         if config.planner and config.planner not in built:
             raise ValueError(f"model.policy.planner: '{config.planner}' is not among the configured experts "

@@ -13,6 +13,16 @@ def tiny_synth(tmp_path_factory) -> Path:
     from vlga.data.synth import SynthConfig, generate
 
     root = tmp_path_factory.mktemp("synth")
-    generate(root, SynthConfig(num_scenes=3, keyframes_per_scene=5, val_scenes=1, image_hw=(56, 100),
-                               lidar_beams=12, lidar_azimuths=200, pre_sweeps=3))
+    generate(
+        root,
+        SynthConfig(
+            num_scenes=3,
+            keyframes_per_scene=5,
+            val_scenes=1,
+            image_hw=(56, 100),
+            lidar_beams=12,
+            lidar_azimuths=200,
+            pre_sweeps=3,
+        ),
+    )
     return root

@@ -12,8 +12,15 @@ from vlga.data.datamodule import NuScenesDataModule
 
 @pytest.fixture(scope="module")
 def datamodule(tiny_synth, tmp_path_factory):
-    dm = NuScenesDataModule(root=str(tiny_synth), version="v1.0-mini", image_size=(28, 50), num_sweeps=1,
-                            batch_size=2, cache_dir=str(tmp_path_factory.mktemp("cache")), max_boxes=64)
+    dm = NuScenesDataModule(
+        root=str(tiny_synth),
+        version="v1.0-mini",
+        image_size=(28, 50),
+        num_sweeps=1,
+        batch_size=2,
+        cache_dir=str(tmp_path_factory.mktemp("cache")),
+        max_boxes=64,
+    )
     dm.setup("fit")
     return dm
 
@@ -39,9 +46,16 @@ def test_batch_layout(datamodule):
 
 def test_collate_pads_boxes_with_masks():
     def item(m):
-        return {"gt_boxes": torch.ones(m, 9), "gt_labels": torch.full((m,), 3), "gt_instance": torch.arange(m),
-                "gt_fut_boxes": torch.ones(6, m, 9), "gt_fut_boxes_mask": torch.ones(6, m, dtype=torch.bool),
-                "command": torch.tensor(2), "sample_token": f"s{m}", "scene_token": "x"}
+        return {
+            "gt_boxes": torch.ones(m, 9),
+            "gt_labels": torch.full((m,), 3),
+            "gt_instance": torch.arange(m),
+            "gt_fut_boxes": torch.ones(6, m, 9),
+            "gt_fut_boxes_mask": torch.ones(6, m, dtype=torch.bool),
+            "command": torch.tensor(2),
+            "sample_token": f"s{m}",
+            "scene_token": "x",
+        }
 
     batch = collate_samples([item(1), item(3)])
     assert batch["gt_boxes_mask"].tolist() == [[True, False, False], [True, True, True]]
@@ -65,16 +79,48 @@ def test_action_stats_match_deltas_of_the_train_split(datamodule):
     stats = datamodule.action_stats()
     np.testing.assert_allclose(stats["mean"].numpy(), deltas.mean(0), rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(stats["std"].numpy(), deltas.std(0), rtol=1e-4, atol=1e-5)
-    assert stats["mean"][1] > 1.0   # the ego drives forward (+y)
+    assert stats["mean"][1] > 1.0  # the ego drives forward (+y)
 
 
 def test_max_boxes_keeps_the_nearest(tiny_synth, tmp_path):
-    dm = NuScenesDataModule(root=str(tiny_synth), version="v1.0-mini", image_size=(14, 25), num_sweeps=0,
-                            cache_dir=str(tmp_path), max_boxes=2)
-    full = NuScenesDataModule(root=str(tiny_synth), version="v1.0-mini", image_size=(14, 25), num_sweeps=0,
-                              cache_dir=str(tmp_path), max_boxes=1000)
+    dm = NuScenesDataModule(
+        root=str(tiny_synth),
+        version="v1.0-mini",
+        image_size=(14, 25),
+        num_sweeps=0,
+        cache_dir=str(tmp_path),
+        max_boxes=2,
+    )
+    full = NuScenesDataModule(
+        root=str(tiny_synth),
+        version="v1.0-mini",
+        image_size=(14, 25),
+        num_sweeps=0,
+        cache_dir=str(tmp_path),
+        max_boxes=1000,
+    )
     capped, every = dm._dataset("val")[2], full._dataset("val")[2]
     dist = torch.hypot(every["gt_boxes"][:, 0], every["gt_boxes"][:, 1])
     assert len(every["gt_boxes"]) > 2 and len(capped["gt_boxes"]) == 2
     assert set(capped["gt_instance"].tolist()) == set(every["gt_instance"][dist.argsort()[:2]].tolist())
     assert capped["gt_fut_boxes"].shape[1] == 2
+
+
+def test_worker_loader_with_persistent_workers(tiny_synth, tmp_path):
+    dm = NuScenesDataModule(
+        root=str(tiny_synth),
+        version="v1.0-mini",
+        image_size=(14, 25),
+        num_sweeps=0,
+        batch_size=5,
+        num_workers=1,
+        persistent_workers=True,
+        cache_dir=str(tmp_path),
+    )
+    dm.setup("validate")
+    loader = dm.val_dataloader()
+    assert loader.persistent_workers and loader.num_workers == 1
+    tokens = [t for _ in range(2) for batch in loader for t in batch["sample_token"]]
+    assert len(tokens) == 10 and tokens[:5] == tokens[5:]
+    # The worker built the samples on the fly and cached them for the next epoch and run.
+    assert len(list(tmp_path.rglob("*.safetensors"))) == 5

@@ -62,7 +62,7 @@ def test_missing_lidar_file(mini):
 
 def test_truncated_pcd_bin(tmp_path):
     path = tmp_path / "x.pcd.bin"
-    np.arange(12, dtype=np.float32).tofile(path)   # 2.4 points
+    np.arange(12, dtype=np.float32).tofile(path)  # 2.4 points
     with pytest.raises(DataError) as exc:
         load_lidar_points(path)
     assert "x.pcd.bin" in one_line(exc) and "truncated" in str(exc.value)
@@ -88,8 +88,13 @@ def test_dangling_token(mini):
 
 
 def _dataset(mini, tmp_path):
-    return NuScenesDataset(mini.root, "v1.0-mini", "train", SampleConfig(image_hw=(40, 50), num_sweeps=0),
-                           cache_root=tmp_path / "cache")
+    return NuScenesDataset(
+        mini.root,
+        "v1.0-mini",
+        "train",
+        SampleConfig(image_hw=(40, 50), num_sweeps=0),
+        cache_root=tmp_path / "cache",
+    )
 
 
 def test_missing_image(mini, tmp_path):

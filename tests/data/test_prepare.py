@@ -1,4 +1,4 @@
-"""`vlga prepare`: manifest and checksums, resume, atomic writes, equality with on-the-fly samples, CLI errors."""
+"""`vlga prepare`: manifest, checksums, resume, atomic writes, equality with on-the-fly samples, CLI errors."""
 
 from __future__ import annotations
 
@@ -45,8 +45,14 @@ def test_resume_skips_verified_and_rebuilds_missing(tiny_synth, tmp_path):
     min((tmp_path / "samples").iterdir()).write_bytes(b"junk")
     again = prepare(tiny_synth, "v1.0-mini", tmp_path, config=CONFIG, splits=["val"], progress=False)
     assert again["reused"] == 3 and again["sha256"] == first["sha256"]
-    changed = prepare(tiny_synth, "v1.0-mini", tmp_path, config=SampleConfig(image_hw=(28, 50), num_sweeps=1),
-                      splits=["val"], progress=False)
+    changed = prepare(
+        tiny_synth,
+        "v1.0-mini",
+        tmp_path,
+        config=SampleConfig(image_hw=(28, 50), num_sweeps=1),
+        splits=["val"],
+        progress=False,
+    )
     assert changed["reused"] == 0
 
 
@@ -85,7 +91,9 @@ def test_corrupt_prepared_file_fails_checksum(prepared, tmp_path):
 def test_prepared_config_mismatch(prepared):
     out, _ = prepared
     with pytest.raises(DataError, match="num_sweeps=2"):
-        NuScenesDataset(None, "v1.0-mini", "val", SampleConfig(image_hw=(28, 50), num_sweeps=5), prepared_dir=out)
+        NuScenesDataset(
+            None, "v1.0-mini", "val", SampleConfig(image_hw=(28, 50), num_sweeps=5), prepared_dir=out
+        )
 
 
 def test_crash_during_write_leaves_no_file(tmp_path, monkeypatch):
@@ -100,8 +108,20 @@ def test_crash_during_write_leaves_no_file(tmp_path, monkeypatch):
 
 
 def test_cli_errors_are_one_line_exit_2(tmp_path, capsys):
-    assert main(["--root", str(tmp_path / "nowhere"), "--version", "v1.0-mini", "--out", str(tmp_path / "o"),
-                 "--no-progress"]) == 2
+    assert (
+        main(
+            [
+                "--root",
+                str(tmp_path / "nowhere"),
+                "--version",
+                "v1.0-mini",
+                "--out",
+                str(tmp_path / "o"),
+                "--no-progress",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: ") and "nowhere" in err and "\n" not in err
     (tmp_path / "taken" / "v1.0-mini").mkdir(parents=True)
@@ -111,7 +131,21 @@ def test_cli_errors_are_one_line_exit_2(tmp_path, capsys):
 
 
 def test_cli_prepare_succeeds(tiny_synth, tmp_path, capsys):
-    code = main(["--root", str(tiny_synth), "--version", "v1.0-mini", "--out", str(tmp_path), "--image-size", "14",
-                 "25", "--num-sweeps", "0", "--no-progress"])
+    code = main(
+        [
+            "--root",
+            str(tiny_synth),
+            "--version",
+            "v1.0-mini",
+            "--out",
+            str(tmp_path),
+            "--image-size",
+            "14",
+            "25",
+            "--num-sweeps",
+            "0",
+            "--no-progress",
+        ]
+    )
     assert code == 0 and "prepared 15 samples" in capsys.readouterr().out
     assert json.loads((tmp_path / "manifest.json").read_text())["config"]["image_hw"] == [14, 25]

@@ -39,7 +39,9 @@ def test_tables_splits_and_files(tiny_synth):
 
 def _scenario(index: int, config: SynthConfig):
     rng = np.random.default_rng([config.seed, index])
-    return make_scenario(KINDS[(index + config.seed) % len(KINDS)], rng, (config.keyframes_per_scene - 1) * 0.5)
+    return make_scenario(
+        KINDS[(index + config.seed) % len(KINDS)], rng, (config.keyframes_per_scene - 1) * 0.5
+    )
 
 
 def test_reader_recovers_world_boxes_and_ego(tiny_synth):
@@ -51,7 +53,9 @@ def test_reader_recovers_world_boxes_and_ego(tiny_synth):
     sample = t.scene_samples(scene)[2]
     lidar_to_global = t.frame(t.keyframe_data(sample, LIDAR)).sensor_to_global
     ego_xy, _ = world.ego_pose(np.array([1.0]))
-    np.testing.assert_allclose(t.frame(t.keyframe_data(sample, LIDAR)).ego_to_global[:2, 3], ego_xy[0], atol=1e-6)
+    np.testing.assert_allclose(
+        t.frame(t.keyframe_data(sample, LIDAR)).ego_to_global[:2, 3], ego_xy[0], atol=1e-6
+    )
     arrays = builder.build(sample["token"]).arrays
     centres, sizes, _ = world.agent_boxes(1.0)
     got = transform_points(lidar_to_global, arrays["gt_boxes"][:, :3].astype(np.float64))
@@ -87,25 +91,41 @@ def test_camera_and_lidar_see_the_same_boxes(tiny_synth):
 
 
 def test_generator_is_deterministic(tmp_path):
-    config = SynthConfig(num_scenes=2, keyframes_per_scene=2, val_scenes=1, image_hw=(28, 50), lidar_beams=4,
-                         lidar_azimuths=50, pre_sweeps=1)
+    config = SynthConfig(
+        num_scenes=2,
+        keyframes_per_scene=2,
+        val_scenes=1,
+        image_hw=(28, 50),
+        lidar_beams=4,
+        lidar_azimuths=50,
+        pre_sweeps=1,
+    )
     a, b = generate(tmp_path / "a", config), generate(tmp_path / "b", config)
     files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
     assert files == sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
+
     def digest(root):
         return [hashlib.sha256((root / f).read_bytes()).hexdigest() for f in files]
 
     assert digest(a) == digest(b)
     other = generate(tmp_path / "c", SynthConfig(**{**config.__dict__, "seed": 1}))
-    assert json.loads((other / "v1.0-mini" / "ego_pose.json").read_text()) != \
-        json.loads((a / "v1.0-mini" / "ego_pose.json").read_text())
+    assert json.loads((other / "v1.0-mini" / "ego_pose.json").read_text()) != json.loads(
+        (a / "v1.0-mini" / "ego_pose.json").read_text()
+    )
     with pytest.raises(FileExistsError):
         generate(tmp_path / "a", config)
 
 
 def test_scenes_cover_every_command_and_stop_behind_obstacle(tmp_path):
-    config = SynthConfig(num_scenes=5, keyframes_per_scene=14, val_scenes=1, image_hw=(14, 25), lidar_beams=2,
-                         lidar_azimuths=20, pre_sweeps=0)
+    config = SynthConfig(
+        num_scenes=5,
+        keyframes_per_scene=14,
+        val_scenes=1,
+        image_hw=(14, 25),
+        lidar_beams=2,
+        lidar_azimuths=20,
+        pre_sweeps=0,
+    )
     root = generate(tmp_path, config)
     t = NuScenesTables(root, "v1.0-mini")
     commands = set()
@@ -123,11 +143,18 @@ def test_scenes_cover_every_command_and_stop_behind_obstacle(tmp_path):
 
 def test_demo_cache_generates_once_atomically(tmp_path, monkeypatch):
     monkeypatch.setenv("VLGA_CACHE", str(tmp_path))
-    config = SynthConfig(num_scenes=2, keyframes_per_scene=2, val_scenes=1, image_hw=(14, 25), lidar_beams=2,
-                         lidar_azimuths=10, pre_sweeps=0)
+    config = SynthConfig(
+        num_scenes=2,
+        keyframes_per_scene=2,
+        val_scenes=1,
+        image_hw=(14, 25),
+        lidar_beams=2,
+        lidar_azimuths=10,
+        pre_sweeps=0,
+    )
     first = demo_root(config)
     assert first.parent == tmp_path / "datasets" and (first / "v1.0-mini" / "scene.json").exists()
     stamp = (first / "v1.0-mini" / "scene.json").stat().st_mtime_ns
     assert demo_root(config) == first
     assert (first / "v1.0-mini" / "scene.json").stat().st_mtime_ns == stamp
-    assert [p.name for p in first.parent.iterdir()] == [first.name]   # no temporary directory left
+    assert [p.name for p in first.parent.iterdir()] == [first.name]  # no temporary directory left

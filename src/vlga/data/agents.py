@@ -49,10 +49,15 @@ def boxes_in_frame(tables: NuScenesTables, annotations: list[Record], global_to_
     yaw = yaw_of(rot @ rot_global)
     velocity = np.stack([annotation_velocity(tables, a) for a in annotations]) @ rot.T
     boxes = np.concatenate([center_l, size_wlh, yaw[:, None], velocity[:, :2]], axis=1).astype(np.float32)
-    labels = np.array([CLASS_INDEX[CATEGORY_TO_DETECTION[tables.category_of(a)]] for a in annotations],
-                      dtype=np.int64)
-    return Boxes(boxes, labels, [a["instance_token"] for a in annotations],
-                 [a.get("visibility_token", "") for a in annotations])
+    labels = np.array(
+        [CLASS_INDEX[CATEGORY_TO_DETECTION[tables.category_of(a)]] for a in annotations], dtype=np.int64
+    )
+    return Boxes(
+        boxes,
+        labels,
+        [a["instance_token"] for a in annotations],
+        [a.get("visibility_token", "") for a in annotations],
+    )
 
 
 def annotation_velocity(tables: NuScenesTables, ann: Record) -> np.ndarray:
@@ -61,8 +66,10 @@ def annotation_velocity(tables: NuScenesTables, ann: Record) -> np.ndarray:
     nxt = tables.get("sample_annotation", ann["next"]) if ann["next"] else ann
     if prev is nxt:
         return np.zeros(3)
-    dt = 1e-6 * (tables.get("sample", nxt["sample_token"])["timestamp"]
-                 - tables.get("sample", prev["sample_token"])["timestamp"])
+    dt = 1e-6 * (
+        tables.get("sample", nxt["sample_token"])["timestamp"]
+        - tables.get("sample", prev["sample_token"])["timestamp"]
+    )
     # A neighbour on both sides doubles the span the devkit allows.
     limit = MAX_VELOCITY_GAP_S * (2 if ann["prev"] and ann["next"] else 1)
     if dt <= 0 or dt > limit:
@@ -71,13 +78,20 @@ def annotation_velocity(tables: NuScenesTables, ann: Record) -> np.ndarray:
 
 
 def bev_corners(boxes: np.ndarray) -> np.ndarray:
-    """(M, 9) boxes -> (M, 4, 2) footprint corners in the boxes' frame: front-left, front-right, back-right, back-left.
+    """(M, 9) boxes -> (M, 4, 2) footprint corners: front-left, front-right, back-right, back-left.
 
     Length runs along the box heading (yaw), width across it, as nuScenes sizes are (w, l, h).
     """
     half_l, half_w, yaw = boxes[:, 4] / 2, boxes[:, 3] / 2, boxes[:, 6]
-    local = np.stack([np.stack([half_l, half_w], -1), np.stack([half_l, -half_w], -1),
-                      np.stack([-half_l, -half_w], -1), np.stack([-half_l, half_w], -1)], axis=1)
+    local = np.stack(
+        [
+            np.stack([half_l, half_w], -1),
+            np.stack([half_l, -half_w], -1),
+            np.stack([-half_l, -half_w], -1),
+            np.stack([-half_l, half_w], -1),
+        ],
+        axis=1,
+    )
     cos, sin = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
     x = local[..., 0] * cos - local[..., 1] * sin + boxes[:, None, 0]
     y = local[..., 0] * sin + local[..., 1] * cos + boxes[:, None, 1]

@@ -4,8 +4,16 @@ from __future__ import annotations
 
 #: The 10 classes of the nuScenes detection benchmark, in the mmdet3d/UniAD order.
 DETECTION_CLASSES: tuple[str, ...] = (
-    "car", "truck", "construction_vehicle", "bus", "trailer",
-    "barrier", "motorcycle", "bicycle", "pedestrian", "traffic_cone",
+    "car",
+    "truck",
+    "construction_vehicle",
+    "bus",
+    "trailer",
+    "barrier",
+    "motorcycle",
+    "bicycle",
+    "pedestrian",
+    "traffic_cone",
 )
 
 #: nuScenes category name -> detection class; categories absent here (animals, debris, ...) are dropped.
@@ -29,7 +37,13 @@ CATEGORY_TO_DETECTION: dict[str, str] = {
 #: Classes rasterised into the planning occupancy: UniAD's `GenerateOccFlowLabels` vehicle set,
 #: which includes the two-wheelers.
 OCCUPANCY_CLASSES: tuple[str, ...] = (
-    "car", "truck", "construction_vehicle", "bus", "trailer", "motorcycle", "bicycle",
+    "car",
+    "truck",
+    "construction_vehicle",
+    "bus",
+    "trailer",
+    "motorcycle",
+    "bicycle",
 )
 
 #: nuScenes visibility token for 0-40 % visible; UniAD drops these from the occupancy.

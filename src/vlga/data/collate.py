@@ -5,8 +5,13 @@ from __future__ import annotations
 import torch
 
 #: field -> (axis holding M, padding value).
-_PADDED = {"gt_boxes": (0, 0.0), "gt_labels": (0, 0), "gt_instance": (0, -1),
-           "gt_fut_boxes": (1, 0.0), "gt_fut_boxes_mask": (1, False)}
+_PADDED = {
+    "gt_boxes": (0, 0.0),
+    "gt_labels": (0, 0),
+    "gt_instance": (0, -1),
+    "gt_fut_boxes": (1, 0.0),
+    "gt_fut_boxes_mask": (1, False),
+}
 _STRINGS = ("sample_token", "scene_token")
 
 
@@ -30,6 +35,5 @@ def collate_samples(samples: list[dict]) -> dict:
             batch[key] = torch.stack([_pad(s[key], axis, m, value) for s in samples])
         else:
             batch[key] = torch.stack([s[key] for s in samples])
-    batch["gt_boxes_mask"] = torch.stack(
-        [torch.arange(m) < s["gt_boxes"].shape[0] for s in samples])
+    batch["gt_boxes_mask"] = torch.stack([torch.arange(m) < s["gt_boxes"].shape[0] for s in samples])
     return batch

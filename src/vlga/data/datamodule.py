@@ -11,7 +11,9 @@ from torch.utils.data import DataLoader
 from vlga.data.action_stats import split_action_stats
 from vlga.data.collate import collate_samples
 from vlga.data.dataset import NuScenesDataset
+from vlga.data.prepare import load_prepared
 from vlga.data.sample import SampleConfig
+from vlga.data.synth.cache import DEMO_VERSION, cache_dir, demo_root
 from vlga.data.tables import NuScenesTables
 
 
@@ -53,21 +55,15 @@ class NuScenesDataModule(L.LightningDataModule):
         self._resolved: tuple[str, str] | None = None
 
     def _cache_root(self) -> Path:
-        from vlga.data.synth.cache import cache_dir
-
         return Path(self.cache_dir) if self.cache_dir else cache_dir()
 
     def _source(self) -> tuple[str, str]:
         """(root, version) of the raw data: given, the prepared manifest's, or the demo set's."""
         if self._resolved is None:
             if self.prepared_dir is not None:
-                from vlga.data.prepare import load_prepared
-
                 manifest = load_prepared(self.prepared_dir)[1]
                 self._resolved = (self.root or manifest["root"], manifest["version"])
             elif self.root is None:
-                from vlga.data.synth.cache import DEMO_VERSION, demo_root
-
                 self._resolved = (str(demo_root()), DEMO_VERSION)
             else:
                 self._resolved = (self.root, self.version)
@@ -80,8 +76,14 @@ class NuScenesDataModule(L.LightningDataModule):
         if split not in self.datasets:
             root, version = self._source()
             self.datasets[split] = NuScenesDataset(
-                root, version, split, self.config, prepared_dir=self.prepared_dir,
-                cache_root=self._cache_root(), max_boxes=self.max_boxes)
+                root,
+                version,
+                split,
+                self.config,
+                prepared_dir=self.prepared_dir,
+                cache_root=self._cache_root(),
+                max_boxes=self.max_boxes,
+            )
         return self.datasets[split]
 
     def setup(self, stage: str | None = None) -> None:
@@ -90,9 +92,16 @@ class NuScenesDataModule(L.LightningDataModule):
             self._dataset(self.val_split)
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
-        return DataLoader(self._dataset(split), batch_size=self.batch_size, shuffle=shuffle,
-                          num_workers=self.num_workers, persistent_workers=self.persistent_workers,
-                          pin_memory=self.pin_memory, collate_fn=collate_samples, drop_last=shuffle)
+        return DataLoader(
+            self._dataset(split),
+            batch_size=self.batch_size,
+            shuffle=shuffle,
+            num_workers=self.num_workers,
+            persistent_workers=self.persistent_workers,
+            pin_memory=self.pin_memory,
+            collate_fn=collate_samples,
+            drop_last=shuffle,
+        )
 
     def train_dataloader(self) -> DataLoader:
         return self._loader(self.train_split, shuffle=True)

@@ -33,9 +33,17 @@ class NuScenesDataset(Dataset):
     samples are built from the raw tables on first access and cached under ``cache_root``.
     """
 
-    def __init__(self, root: str | Path | None, version: str, split: str, config: SampleConfig,
-                 prepared_dir: str | Path | None = None, cache_root: str | Path | None = None,
-                 max_boxes: int | None = None, verify_checksums: bool = True) -> None:
+    def __init__(
+        self,
+        root: str | Path | None,
+        version: str,
+        split: str,
+        config: SampleConfig,
+        prepared_dir: str | Path | None = None,
+        cache_root: str | Path | None = None,
+        max_boxes: int | None = None,
+        verify_checksums: bool = True,
+    ) -> None:
         self.config = config
         self.max_boxes = max_boxes
         self.verify = verify_checksums
@@ -47,8 +55,10 @@ class NuScenesDataset(Dataset):
             wanted = json.loads(config.to_json())
             if prepared_config != wanted:
                 diff = sorted(k for k in wanted if prepared_config.get(k) != wanted[k])
-                raise DataError(f"{self.prepared_dir / 'manifest.json'}: prepared with a different config "
-                                f"({', '.join(f'{k}={prepared_config.get(k)}' for k in diff)}); re-run vlga prepare")
+                raise DataError(
+                    f"{self.prepared_dir / 'manifest.json'}: prepared with a different config "
+                    f"({', '.join(f'{k}={prepared_config.get(k)}' for k in diff)}); re-run vlga prepare"
+                )
             self.root = Path(root) if root is not None else Path(manifest["root"])
             self.entries = [e for e in entries if e.split == split]
             self.checksums: dict[str, str] = manifest["sha256"]
@@ -72,7 +82,9 @@ class NuScenesDataset(Dataset):
         """The stored (sparse) sample ``i``, building and caching it first when running on the fly."""
         entry: IndexEntry = self.entries[i]
         if self.prepared_dir is not None:
-            return read_sample(self.prepared_dir / entry.file, self.checksums[entry.file] if self.verify else None)
+            return read_sample(
+                self.prepared_dir / entry.file, self.checksums[entry.file] if self.verify else None
+            )
         path = self.cache / entry.file
         if path.exists():
             cached = decode_sample(path.read_bytes(), path)
@@ -91,8 +103,10 @@ class NuScenesDataset(Dataset):
         native = json.loads(sample.meta["image_native_hw"])
         images = np.stack([load_image(self.root / f, tuple(n), hw) for f, n in zip(files, native)])
         offsets = a["pointmap_offsets"]
-        dense = [densify_pointmap(a["pointmap_index"][lo:hi], a["pointmap_xyz"][lo:hi], hw)
-                 for lo, hi in pairwise(offsets)]
+        dense = [
+            densify_pointmap(a["pointmap_index"][lo:hi], a["pointmap_xyz"][lo:hi], hw)
+            for lo, hi in pairwise(offsets)
+        ]
         out = {
             "images": torch.from_numpy(images),
             "pointmap": torch.from_numpy(np.stack([d[0] for d in dense])),
@@ -101,8 +115,19 @@ class NuScenesDataset(Dataset):
             "scene_token": sample.meta["scene_token"],
         }
         keep = self._box_subset(a["gt_boxes"])
-        for key in ("intrinsics", "cam_to_lidar", "ego_fut_traj", "ego_fut_mask", "ego_past_traj",
-                    "ego_past_mask", "ego_velocity", "ego_accel", "ego_yaw_rate", "command", "occupancy"):
+        for key in (
+            "intrinsics",
+            "cam_to_lidar",
+            "ego_fut_traj",
+            "ego_fut_mask",
+            "ego_past_traj",
+            "ego_past_mask",
+            "ego_velocity",
+            "ego_accel",
+            "ego_yaw_rate",
+            "command",
+            "occupancy",
+        ):
             out[key] = torch.from_numpy(np.array(a[key]))
         for key in ("gt_boxes", "gt_labels", "gt_instance"):
             out[key] = torch.from_numpy(np.ascontiguousarray(a[key][keep]))

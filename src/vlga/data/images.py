@@ -32,8 +32,10 @@ def load_image(path: str | Path, native_hw: tuple[int, int], target_hw: tuple[in
     if bgr is None:
         raise DataError(f"{path}: not a decodable image")
     if bgr.shape[:2] != tuple(native_hw):
-        raise DataError(f"{path}: image is {bgr.shape[1]}x{bgr.shape[0]} but sample_data says "
-                        f"{native_hw[1]}x{native_hw[0]}")
+        raise DataError(
+            f"{path}: image is {bgr.shape[1]}x{bgr.shape[0]} but sample_data says "
+            f"{native_hw[1]}x{native_hw[0]}"
+        )
     if bgr.shape[:2] != tuple(target_hw):
         # INTER_AREA for downscaling avoids aliasing of thin lane markings.
         bgr = cv2.resize(bgr, (target_hw[1], target_hw[0]), interpolation=cv2.INTER_AREA)

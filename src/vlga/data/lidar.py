@@ -1,4 +1,4 @@
-"""LIDAR_TOP `.pcd.bin` loading (float32 x, y, z, intensity, ring) and motion-compensated sweep accumulation."""
+"""LIDAR_TOP `.pcd.bin` loading (float32 x, y, z, intensity, ring) and motion-compensated accumulation."""
 
 from __future__ import annotations
 

@@ -11,7 +11,7 @@ from vlga.data.geometry import transform_points
 
 @dataclass(frozen=True)
 class SparsePointmap:
-    """Valid pixels of one camera: flat index ``row * W + col`` (int32, ascending) and xyz (float32, LiDAR m)."""
+    """Valid pixels of one camera: flat index ``row * W + col`` (int32, ascending), xyz (float32, LiDAR m)."""
 
     flat_index: np.ndarray
     xyz_lidar: np.ndarray
@@ -48,9 +48,10 @@ def project_pointmap(
     return SparsePointmap(flat[first].astype(np.int32), pts[first].astype(np.float32))
 
 
-def densify_pointmap(flat_index: np.ndarray, xyz: np.ndarray, image_hw: tuple[int, int]) -> tuple[
-        np.ndarray, np.ndarray]:
-    """Sparse (P,) indices + (P, 3) xyz -> dense (H, W, 3) float32 (0 where empty) and (H, W) bool validity."""
+def densify_pointmap(
+    flat_index: np.ndarray, xyz: np.ndarray, image_hw: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sparse (P,) indices + (P, 3) xyz -> dense (H, W, 3) float32 (0 where empty), (H, W) bool validity."""
     h, w = image_hw
     dense = np.zeros((h * w, 3), dtype=np.float32)
     valid = np.zeros(h * w, dtype=bool)

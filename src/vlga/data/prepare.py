@@ -40,8 +40,11 @@ def build_index(tables: NuScenesTables, splits: Sequence[str]) -> list[IndexEntr
     for split in splits:
         for scene in tables.split_scenes(split):
             for sample in tables.scene_samples(scene):
-                entries.append(IndexEntry(sample["token"], scene["token"], split,
-                                          f"{SAMPLES_DIR}/{sample['token']}.safetensors"))
+                entries.append(
+                    IndexEntry(
+                        sample["token"], scene["token"], split, f"{SAMPLES_DIR}/{sample['token']}.safetensors"
+                    )
+                )
     return entries
 
 
@@ -59,16 +62,26 @@ def _prepare_one(args: tuple[str, str]) -> tuple[str, str, bool]:
             existing = decode_sample(path.read_bytes(), path)
         except DataError:
             existing = None  # unreadable output of ours: rebuilt below, atomically replacing it
-        if existing and existing.meta.get("config") == config_json and existing.meta.get("sample_token") == token:
+        if (
+            existing
+            and existing.meta.get("config") == config_json
+            and existing.meta.get("sample_token") == token
+        ):
             return token, file_sha256(path), True
     sample = builder.build(token)
     sample.meta["config"] = config_json
     return token, write_sample(path, sample), False
 
 
-def prepare(root: str | Path, version: str, out: str | Path, workers: int = 1,
-            config: SampleConfig | None = None, splits: Sequence[str] | None = None,
-            progress: bool = True) -> dict:
+def prepare(
+    root: str | Path,
+    version: str,
+    out: str | Path,
+    workers: int = 1,
+    config: SampleConfig | None = None,
+    splits: Sequence[str] | None = None,
+    progress: bool = True,
+) -> dict:
     """Prepare every keyframe of ``splits`` (default: all the version defines) -> the manifest dict.
 
     Resumable: a sample whose file exists, parses and was built with the same config is kept, so an
@@ -107,8 +120,11 @@ def prepare(root: str | Path, version: str, out: str | Path, workers: int = 1,
         "root": str(Path(root).resolve()),
         "version": version,
         "config": json.loads(config.to_json()),
-        "counts": {"samples": len(entries), "scenes": len({e.scene_token for e in entries}),
-                   **{s: sum(e.split == s for e in entries) for s in splits}},
+        "counts": {
+            "samples": len(entries),
+            "scenes": len({e.scene_token for e in entries}),
+            **{s: sum(e.split == s for e in entries) for s in splits},
+        },
         "sha256": {e.file: checksums[e.sample_token] for e in entries},
         "seconds": round(time.perf_counter() - start, 3),
         "reused": reused,
@@ -132,8 +148,9 @@ def load_prepared(prepared_dir: str | Path) -> tuple[list[IndexEntry], dict]:
             raise DataError(f"{path}: not valid JSON ({exc})") from None
     index, manifest = out
     if manifest.get("format") != FORMAT_VERSION:
-        raise DataError(f"{prepared_dir / MANIFEST_FILE}: format {manifest.get('format')!r}, "
-                        f"expected {FORMAT_VERSION}")
+        raise DataError(
+            f"{prepared_dir / MANIFEST_FILE}: format {manifest.get('format')!r}, expected {FORMAT_VERSION}"
+        )
     try:
         return [IndexEntry(**e) for e in index], manifest
     except TypeError as exc:
@@ -162,6 +179,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except DataError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(f"prepared {manifest['counts']['samples']} samples ({manifest['reused']} reused) "
-          f"in {manifest['seconds']:.1f} s -> {args.out}")
+    print(
+        f"prepared {manifest['counts']['samples']} samples ({manifest['reused']} reused) "
+        f"in {manifest['seconds']:.1f} s -> {args.out}"
+    )
     return 0

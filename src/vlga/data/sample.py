@@ -35,8 +35,9 @@ class SampleConfig:
     min_box_points: int = 1
 
     def to_json(self) -> str:
-        return json.dumps({k: list(v) if isinstance(v, tuple) else v for k, v in self.__dict__.items()},
-                          sort_keys=True)
+        return json.dumps(
+            {k: list(v) if isinstance(v, tuple) else v for k, v in self.__dict__.items()}, sort_keys=True
+        )
 
 
 @dataclass(frozen=True)
@@ -81,8 +82,9 @@ class SampleBuilder:
         status = ego_status(t, sample, scene)
         arrays["ego_velocity"], arrays["ego_accel"] = status.velocity, status.accel
         arrays["ego_yaw_rate"] = np.array(status.yaw_rate, dtype=np.float32)
-        arrays["command"] = np.array(driving_command(arrays["ego_fut_traj"], arrays["ego_fut_mask"]),
-                                     dtype=np.int64)
+        arrays["command"] = np.array(
+            driving_command(arrays["ego_fut_traj"], arrays["ego_fut_mask"]), dtype=np.int64
+        )
         arrays.update(self._agents(sample, scene, future, global_to_lidar))
         images = [t.keyframe_data(sample, cam) for cam in CAMERAS]
         meta = {
@@ -93,7 +95,9 @@ class SampleBuilder:
         }
         return PreparedSample(arrays, meta)
 
-    def _cameras(self, sample: Record, lidar_sd: Record, global_to_lidar: np.ndarray) -> dict[str, np.ndarray]:
+    def _cameras(
+        self, sample: Record, lidar_sd: Record, global_to_lidar: np.ndarray
+    ) -> dict[str, np.ndarray]:
         t, cfg = self.tables, self.config
         points = accumulate_sweeps(t, lidar_sd, cfg.num_sweeps)
         intrinsics, cam_to_lidar, index, xyz, offsets = [], [], [], [], [0]
@@ -101,7 +105,9 @@ class SampleBuilder:
             sd = t.keyframe_data(sample, cam)
             native_hw = (int(sd.get("height", 0)), int(sd.get("width", 0)))
             if min(native_hw) <= 0:
-                raise DataError(f"sample_data {sd['token']}: {cam} needs positive 'height' and 'width' fields")
+                raise DataError(
+                    f"sample_data {sd['token']}: {cam} needs positive 'height' and 'width' fields"
+                )
             k = scale_intrinsics(t.intrinsics(sd), native_hw, cfg.image_hw)
             # Each camera through its own ego pose: cameras fire at different instants than the LiDAR.
             to_lidar = global_to_lidar @ t.frame(sd).sensor_to_global
@@ -119,8 +125,9 @@ class SampleBuilder:
             "pointmap_offsets": np.array(offsets, dtype=np.int64),
         }
 
-    def _agents(self, sample: Record, scene: Record, future: list[Record | None],
-                global_to_lidar: np.ndarray) -> dict[str, np.ndarray]:
+    def _agents(
+        self, sample: Record, scene: Record, future: list[Record | None], global_to_lidar: np.ndarray
+    ) -> dict[str, np.ndarray]:
         t, cfg = self.tables, self.config
         now = boxes_in_frame(t, detection_annotations(t, sample, cfg.min_box_points), global_to_lidar)
         index = self.instance_index(scene)
@@ -132,7 +139,9 @@ class SampleBuilder:
         for step, fut_sample in enumerate(future):
             if fut_sample is None:
                 continue
-            later = boxes_in_frame(t, detection_annotations(t, fut_sample, cfg.min_box_points), global_to_lidar)
+            later = boxes_in_frame(
+                t, detection_annotations(t, fut_sample, cfg.min_box_points), global_to_lidar
+            )
             for j, tok in enumerate(later.instance_tokens):
                 if tok in slot:
                     fut_boxes[step, slot[tok]] = later.boxes[j]

@@ -67,7 +67,7 @@ def decode_sample(data: bytes, path: Path) -> PreparedSample:
     """safetensors bytes -> PreparedSample; malformed bytes raise DataError naming ``path``."""
     try:
         (header_len,) = struct.unpack("<Q", data[:8])
-        header = json.loads(data[8:8 + header_len])
+        header = json.loads(data[8 : 8 + header_len])
         arrays = st_load(data)
         meta = json.loads(header.get("__metadata__", {}).get(_META_KEY, "{}"))
     except (SafetensorError, struct.error, ValueError, AttributeError) as exc:

@@ -16,8 +16,16 @@ from vlga.data.splits import OFFICIAL_SPLITS
 Record = dict[str, Any]
 
 REQUIRED_TABLES = (
-    "scene", "sample", "sample_data", "ego_pose", "calibrated_sensor", "sensor",
-    "sample_annotation", "instance", "category", "log",
+    "scene",
+    "sample",
+    "sample_data",
+    "ego_pose",
+    "calibrated_sensor",
+    "sensor",
+    "sample_annotation",
+    "instance",
+    "category",
+    "log",
 )
 OPTIONAL_TABLES = ("attribute", "visibility", "map")
 #: Extra table (not part of nuScenes) a dataset may ship to override the official scene splits:
@@ -25,20 +33,42 @@ OPTIONAL_TABLES = ("attribute", "visibility", "map")
 SPLITS_TABLE = "splits"
 
 CAMERAS: tuple[str, ...] = (
-    "CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_FRONT_LEFT", "CAM_BACK", "CAM_BACK_LEFT", "CAM_BACK_RIGHT",
+    "CAM_FRONT",
+    "CAM_FRONT_RIGHT",
+    "CAM_FRONT_LEFT",
+    "CAM_BACK",
+    "CAM_BACK_LEFT",
+    "CAM_BACK_RIGHT",
 )
 LIDAR = "LIDAR_TOP"
 
 _FIELDS: dict[str, tuple[str, ...]] = {
     "scene": ("token", "name", "first_sample_token", "log_token"),
     "sample": ("token", "timestamp", "prev", "next", "scene_token"),
-    "sample_data": ("token", "sample_token", "ego_pose_token", "calibrated_sensor_token", "timestamp",
-                    "is_key_frame", "filename", "prev", "next"),
+    "sample_data": (
+        "token",
+        "sample_token",
+        "ego_pose_token",
+        "calibrated_sensor_token",
+        "timestamp",
+        "is_key_frame",
+        "filename",
+        "prev",
+        "next",
+    ),
     "ego_pose": ("token", "rotation", "translation", "timestamp"),
     "calibrated_sensor": ("token", "sensor_token", "rotation", "translation", "camera_intrinsic"),
     "sensor": ("token", "channel", "modality"),
-    "sample_annotation": ("token", "sample_token", "instance_token", "translation", "size", "rotation",
-                          "prev", "next"),
+    "sample_annotation": (
+        "token",
+        "sample_token",
+        "instance_token",
+        "translation",
+        "size",
+        "rotation",
+        "prev",
+        "next",
+    ),
     "instance": ("token", "category_token"),
     "category": ("token", "name"),
     "log": ("token",),
@@ -76,7 +106,9 @@ class NuScenesTables:
         self.by_token = {name: {r["token"]: r for r in rows} for name, rows in self.tables.items()}
         self._split_override = _load_splits(table_dir / f"{SPLITS_TABLE}.json")
         self._channel_of_cs = {
-            cs["token"]: self._get("sensor", cs["sensor_token"], f"calibrated_sensor {cs['token']}")["channel"]
+            cs["token"]: self._get("sensor", cs["sensor_token"], f"calibrated_sensor {cs['token']}")[
+                "channel"
+            ]
             for cs in self.tables["calibrated_sensor"]
         }
         self._keyframe_data: dict[tuple[str, str], Record] = {}
@@ -95,8 +127,10 @@ class NuScenesTables:
         try:
             return self.by_token[table][token]
         except KeyError:
-            raise DataError(f"{self.root / self.version}/{table}.json: token {token!r} "
-                            f"referenced by {referrer} does not exist") from None
+            raise DataError(
+                f"{self.root / self.version}/{table}.json: token {token!r} "
+                f"referenced by {referrer} does not exist"
+            ) from None
 
     def get(self, table: str, token: str) -> Record:
         """The record of ``table`` with ``token``; a dangling token raises DataError naming the table."""
@@ -107,9 +141,11 @@ class NuScenesTables:
         try:
             return self._channel_of_cs[sample_data["calibrated_sensor_token"]]
         except KeyError:
-            raise DataError(f"{self.root / self.version}/calibrated_sensor.json: token "
-                            f"{sample_data['calibrated_sensor_token']!r} referenced by sample_data "
-                            f"{sample_data['token']} does not exist") from None
+            raise DataError(
+                f"{self.root / self.version}/calibrated_sensor.json: token "
+                f"{sample_data['calibrated_sensor_token']!r} referenced by sample_data "
+                f"{sample_data['token']} does not exist"
+            ) from None
 
     def scene_samples(self, scene: Record) -> list[Record]:
         """The scene's keyframe samples in time order, following the ``next`` chain."""
@@ -181,8 +217,10 @@ class NuScenesTables:
         try:
             return self._category_of_instance[annotation["instance_token"]]
         except KeyError:
-            raise DataError(f"sample_annotation {annotation['token']}: instance "
-                            f"{annotation['instance_token']!r} not in instance.json") from None
+            raise DataError(
+                f"sample_annotation {annotation['token']}: instance "
+                f"{annotation['instance_token']!r} not in instance.json"
+            ) from None
 
     def path(self, sample_data: Record) -> Path:
         """Absolute path of a sample_data file."""

@@ -20,17 +20,24 @@ class VLGAModule(pl.LightningModule):
     """policy: the expert table (``configs/model/*.yaml``); loss_weights: ``<expert>.<loss>`` -> weight, the
     stage's objective (geometry: ``geometry.pointmap: 1.0``; joint: ``action.flow: 1.0`` + 0.1 pointmap);
     init_from: weights to start from (a ``.ckpt``, an exported ``.safetensors`` or a run directory, whose
-    latest ``last.ckpt`` is used); eval_ego_sources: ego-status protocols evaluated by ``vlga test``."""
+    latest ``last.ckpt`` is used); init_strict: False allows keys missing from / unknown to init_from (e.g. a
+    geometry stage starting from a baseline run that had no G), never mis-shaped ones; drop_experts: leave
+    these experts out (stage-level ablations); eval_ego_sources: ego-status protocols of ``vlga test``."""
 
     def __init__(self, policy: PolicyConfig, loss_weights: dict[str, float],
                  optimizer: OptimizerConfig | None = None, init_from: str | None = None,
+                 init_strict: bool = True, drop_experts: list[str] | None = None,
                  eval_ego_sources: list[str] | None = None, report_dir: str | None = None):
         super().__init__()
         optimizer = optimizer or OptimizerConfig()
+        policy = policy if isinstance(policy, PolicyConfig) else _policy_from_dict(policy)
+        if drop_experts:
+            policy = dataclasses.replace(policy, drop_experts=sorted(set(policy.drop_experts) | set(drop_experts)))
         self.save_hyperparameters({
             "policy": _plain(policy), "loss_weights": dict(loss_weights), "optimizer": _plain(optimizer),
-            "init_from": init_from, "eval_ego_sources": eval_ego_sources, "report_dir": report_dir})
-        self.policy = VLGAPolicy(policy if isinstance(policy, PolicyConfig) else _policy_from_dict(policy))
+            "init_from": init_from, "init_strict": init_strict, "drop_experts": None,
+            "eval_ego_sources": eval_ego_sources, "report_dir": report_dir})
+        self.policy = VLGAPolicy(policy)
         self.loss_weights = dict(loss_weights)
         self.optimizer_config = optimizer
         self.eval_ego_sources = list(eval_ego_sources or EGO_SOURCES)
@@ -41,12 +48,13 @@ class VLGAModule(pl.LightningModule):
         self.loaded_ema: dict[str, torch.Tensor] | None = None
         self._metrics = None
         if init_from:
-            load_weights(self.policy, init_from)
+            load_weights(self.policy, init_from, strict=init_strict)
 
     # --- data statistics ------------------------------------------------------------------------------
     def setup(self, stage: str) -> None:
         dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
-        planner = self.policy.experts.get(self.policy.config.planner) if self.policy.config.planner else None
+        name = self.policy.config.planner
+        planner = self.policy.experts[name] if name in self.policy.experts else None
         if dm is not None and hasattr(dm, "action_stats") and hasattr(planner, "set_action_stats"):
             stats = dm.action_stats()
             planner.set_action_stats(stats["mean"], stats["std"])

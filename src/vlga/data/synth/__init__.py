@@ -16,7 +16,9 @@ __all__ = ["DEMO_VERSION", "SynthConfig", "demo_root", "generate", "main"]
 
 def main(argv: Sequence[str] | None = None) -> int:
     """CLI: ``vlga synth --out DIR [--scenes N] [--seed S] [--keyframes K]``; errors -> one line, exit 2."""
-    parser = argparse.ArgumentParser(prog="vlga synth", description="Write a synthetic nuScenes-format dataset.")
+    parser = argparse.ArgumentParser(
+        prog="vlga synth", description="Write a synthetic nuScenes-format dataset."
+    )
     parser.add_argument("--out", required=True)
     parser.add_argument("--scenes", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)
@@ -25,8 +27,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.scenes < 2 or args.keyframes < 2:
             raise DataError("--scenes and --keyframes must each be at least 2 (one train and one val scene)")
-        config = SynthConfig(num_scenes=args.scenes, keyframes_per_scene=args.keyframes, seed=args.seed,
-                             val_scenes=max(1, args.scenes // 4))
+        config = SynthConfig(
+            num_scenes=args.scenes,
+            keyframes_per_scene=args.keyframes,
+            seed=args.seed,
+            val_scenes=max(1, args.scenes // 4),
+        )
         start = time.perf_counter()
         generate(args.out, config)
     except (DataError, FileExistsError) as exc:

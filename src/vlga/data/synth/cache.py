@@ -1,4 +1,4 @@
-"""The embedded demo dataset: generated once into ``$VLGA_CACHE`` (default ``~/.cache/vlga``), keyed by config."""
+"""The embedded demo dataset, generated once into `$VLGA_CACHE` (default ~/.cache/vlga), keyed by config."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Vectorised ray casting against the ground plane z = 0 and yaw-rotated boxes (slab test in box coordinates)."""
+"""Vectorised ray casting against the ground plane z = 0 and yaw-rotated boxes (slab test, box axes)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,14 @@ GROUND = -1
 MISS = -2
 
 
-def raycast(origin: np.ndarray, dirs: np.ndarray, centres: np.ndarray, sizes_wlh: np.ndarray,
-            yaws: np.ndarray, max_range_m: float) -> tuple[np.ndarray, np.ndarray]:
+def raycast(
+    origin: np.ndarray,
+    dirs: np.ndarray,
+    centres: np.ndarray,
+    sizes_wlh: np.ndarray,
+    yaws: np.ndarray,
+    max_range_m: float,
+) -> tuple[np.ndarray, np.ndarray]:
     """One origin (3,), unit rays (N, 3), boxes (B, 3)/(B, 3)/(B,) -> hit distance (N,) and hit id (N,).
 
     Hit id: box index, GROUND, or MISS (distance inf) when nothing lies within ``max_range_m``.
@@ -25,8 +31,9 @@ def raycast(origin: np.ndarray, dirs: np.ndarray, centres: np.ndarray, sizes_wlh
         rel = origin - centres[b]
         # Box axes: x along length, y along width, z up.
         o_local = np.array([cos * rel[0] + sin * rel[1], -sin * rel[0] + cos * rel[1], rel[2]])
-        d_local = np.stack([cos * dirs[:, 0] + sin * dirs[:, 1], -sin * dirs[:, 0] + cos * dirs[:, 1],
-                            dirs[:, 2]], axis=1)
+        d_local = np.stack(
+            [cos * dirs[:, 0] + sin * dirs[:, 1], -sin * dirs[:, 0] + cos * dirs[:, 1], dirs[:, 2]], axis=1
+        )
         half = np.array([sizes_wlh[b, 1], sizes_wlh[b, 0], sizes_wlh[b, 2]]) / 2
         with np.errstate(divide="ignore", invalid="ignore"):
             inv = 1.0 / d_local
@@ -39,7 +46,9 @@ def raycast(origin: np.ndarray, dirs: np.ndarray, centres: np.ndarray, sizes_wlh
     return dist, hit
 
 
-def points_in_boxes(points: np.ndarray, centres: np.ndarray, sizes_wlh: np.ndarray, yaws: np.ndarray) -> np.ndarray:
+def points_in_boxes(
+    points: np.ndarray, centres: np.ndarray, sizes_wlh: np.ndarray, yaws: np.ndarray
+) -> np.ndarray:
     """(N, 3) points, B boxes -> (B,) number of points inside each box."""
     counts = np.zeros(len(centres), dtype=np.int64)
     for b in range(len(centres)):
@@ -47,7 +56,10 @@ def points_in_boxes(points: np.ndarray, centres: np.ndarray, sizes_wlh: np.ndarr
         cos, sin = np.cos(yaws[b]), np.sin(yaws[b])
         along = cos * rel[:, 0] + sin * rel[:, 1]
         across = -sin * rel[:, 0] + cos * rel[:, 1]
-        inside = ((np.abs(along) <= sizes_wlh[b, 1] / 2 + 1e-6) & (np.abs(across) <= sizes_wlh[b, 0] / 2 + 1e-6)
-                  & (np.abs(rel[:, 2]) <= sizes_wlh[b, 2] / 2 + 1e-6))
+        inside = (
+            (np.abs(along) <= sizes_wlh[b, 1] / 2 + 1e-6)
+            & (np.abs(across) <= sizes_wlh[b, 0] / 2 + 1e-6)
+            & (np.abs(rel[:, 2]) <= sizes_wlh[b, 2] / 2 + 1e-6)
+        )
         counts[b] = int(inside.sum())
     return counts

@@ -1,4 +1,4 @@
-"""Camera rendering of the synthetic world: sky/ground by per-pixel rays, road and boxes as painter's polygons.
+"""Camera rendering of the synthetic world: sky/ground per pixel ray, road and boxes as painter's polygons.
 
 Polygons are clipped at a near plane in camera coordinates, then filled with sub-pixel vertices (cv2
 ``shift``); cv2 puts pixel centres on integers, our convention at +0.5, hence the half-pixel offset.
@@ -42,12 +42,16 @@ class GroundPolygons:
 
 
 def road_polygons(road: RoadPath, step_m: float = 2.0) -> GroundPolygons:
-    """Road surface (parking strip, ego and oncoming lanes), solid edge lines, dashed centre line, in draw order."""
+    """Road surface (parking strip, ego and oncoming lanes), solid edges, dashed centre line, in draw order."""
     s = np.arange(road.s[0], road.s[-1] - step_m, step_m)
 
     def strips(s0: np.ndarray, s1: np.ndarray, d0: float, d1: float) -> np.ndarray:
-        corners = [road.pose(s0, np.full_like(s0, d0))[0], road.pose(s1, np.full_like(s0, d0))[0],
-                   road.pose(s1, np.full_like(s0, d1))[0], road.pose(s0, np.full_like(s0, d1))[0]]
+        corners = [
+            road.pose(s0, np.full_like(s0, d0))[0],
+            road.pose(s1, np.full_like(s0, d0))[0],
+            road.pose(s1, np.full_like(s0, d1))[0],
+            road.pose(s0, np.full_like(s0, d1))[0],
+        ]
         xy = np.stack(corners, axis=1)
         return np.concatenate([xy, np.zeros(xy.shape[:2] + (1,))], axis=2)
 
@@ -95,8 +99,16 @@ def box_corners(centre: np.ndarray, size_wlh: np.ndarray, yaw: float) -> np.ndar
     return local @ rot.T + centre
 
 
-def render_camera(cam_to_global: np.ndarray, k: np.ndarray, image_hw: tuple[int, int], ground: GroundPolygons,
-                  centres: np.ndarray, sizes_wlh: np.ndarray, yaws: np.ndarray, categories: list[str]) -> np.ndarray:
+def render_camera(
+    cam_to_global: np.ndarray,
+    k: np.ndarray,
+    image_hw: tuple[int, int],
+    ground: GroundPolygons,
+    centres: np.ndarray,
+    sizes_wlh: np.ndarray,
+    yaws: np.ndarray,
+    categories: list[str],
+) -> np.ndarray:
     """Render one view -> (H, W, 3) uint8 RGB; boxes and road are the same geometry the LiDAR sees."""
     h, w = image_hw
     rot, cam_pos = cam_to_global[:3, :3], cam_to_global[:3, 3]

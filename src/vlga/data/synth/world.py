@@ -29,8 +29,12 @@ class RoadPath:
         s = np.arange(0.0, length_m, PATH_STEP_M)
         kappa = np.where(s >= curve_start_m, curvature_per_m, 0.0)
         heading = np.concatenate([[0.0], np.cumsum(kappa[:-1]) * PATH_STEP_M])
-        xy = np.concatenate([[[0.0, 0.0]], np.cumsum(
-            np.stack([np.cos(heading[:-1]), np.sin(heading[:-1])], -1) * PATH_STEP_M, axis=0)])
+        xy = np.concatenate(
+            [
+                [[0.0, 0.0]],
+                np.cumsum(np.stack([np.cos(heading[:-1]), np.sin(heading[:-1])], -1) * PATH_STEP_M, axis=0),
+            ]
+        )
         return RoadPath(s, xy, heading)
 
     def pose(self, s_m: np.ndarray, d_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -44,7 +48,7 @@ class RoadPath:
 
 @dataclass(frozen=True)
 class Agent:
-    """A box agent moving along the road: s(t) = s0 + speed * t at fixed offset d; heading flipped if oncoming."""
+    """A box agent on the road: s(t) = s0 +- speed * t at fixed offset d; heading flipped if oncoming."""
 
     name: str
     category: str
@@ -76,10 +80,10 @@ class Ego:
         cruise = self.v0_mps * t
         if self.stop_s_m is None:
             return cruise
-        brake_len = self.v0_mps ** 2 / (2 * self.brake_mps2)
+        brake_len = self.v0_mps**2 / (2 * self.brake_mps2)
         t_brake = (self.stop_s_m - brake_len) / self.v0_mps
         tau = np.clip(t - t_brake, 0.0, self.v0_mps / self.brake_mps2)
-        braking = self.stop_s_m - brake_len + self.v0_mps * tau - 0.5 * self.brake_mps2 * tau ** 2
+        braking = self.stop_s_m - brake_len + self.v0_mps * tau - 0.5 * self.brake_mps2 * tau**2
         return np.where(t < t_brake, cruise, braking)
 
     def d_at(self, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -155,14 +159,38 @@ def make_scenario(kind: str, rng: np.random.Generator, duration_s: float) -> Sce
     elif kind == "follow":
         agents.append(Agent("lead_car", "vehicle.car", _CAR, 16.0, 0.0, v0))
     if kind != "swerve":
-        agents.append(Agent("oncoming_car", "vehicle.car", _CAR, float(rng.uniform(60, 110)), LANE_WIDTH_M,
-                            float(rng.uniform(4.0, 9.0)), oncoming=True))
+        agents.append(
+            Agent(
+                "oncoming_car",
+                "vehicle.car",
+                _CAR,
+                float(rng.uniform(60, 110)),
+                LANE_WIDTH_M,
+                float(rng.uniform(4.0, 9.0)),
+                oncoming=True,
+            )
+        )
     for i, s in enumerate(np.sort(rng.uniform(5.0, length - 60.0, size=4))):
         agents.append(Agent(f"parked_{i}", "vehicle.car", _CAR, float(s), -LANE_WIDTH_M / 2 - 2.2, 0.0))
     for i in range(2):
-        agents.append(Agent(f"pedestrian_{i}", "human.pedestrian.adult", _PEDESTRIAN,
-                            float(rng.uniform(10, length - 60)), float(rng.choice([-7.0, 8.5])),
-                            float(rng.uniform(0.8, 1.5))))
-    agents.append(Agent("barrier", "movable_object.barrier", _BARRIER, float(rng.uniform(20, length - 60)),
-                        LANE_WIDTH_M * 1.5 + 1.5, 0.0))
+        agents.append(
+            Agent(
+                f"pedestrian_{i}",
+                "human.pedestrian.adult",
+                _PEDESTRIAN,
+                float(rng.uniform(10, length - 60)),
+                float(rng.choice([-7.0, 8.5])),
+                float(rng.uniform(0.8, 1.5)),
+            )
+        )
+    agents.append(
+        Agent(
+            "barrier",
+            "movable_object.barrier",
+            _BARRIER,
+            float(rng.uniform(20, length - 60)),
+            LANE_WIDTH_M * 1.5 + 1.5,
+            0.0,
+        )
+    )
     return Scenario(kind, road, ego, tuple(agents))

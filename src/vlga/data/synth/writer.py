@@ -31,15 +31,37 @@ ANNOTATION_RANGE_M = 60.0
 _TIME_BASE_US = 1_533_000_000_000_000
 
 CATEGORIES = (
-    "animal", "human.pedestrian.adult", "human.pedestrian.child", "human.pedestrian.construction_worker",
-    "human.pedestrian.personal_mobility", "human.pedestrian.police_officer", "human.pedestrian.stroller",
-    "human.pedestrian.wheelchair", "movable_object.barrier", "movable_object.debris",
-    "movable_object.pushable_pullable", "movable_object.trafficcone", "static_object.bicycle_rack",
-    "vehicle.bicycle", "vehicle.bus.bendy", "vehicle.bus.rigid", "vehicle.car", "vehicle.construction",
-    "vehicle.emergency.ambulance", "vehicle.emergency.police", "vehicle.motorcycle", "vehicle.trailer",
+    "animal",
+    "human.pedestrian.adult",
+    "human.pedestrian.child",
+    "human.pedestrian.construction_worker",
+    "human.pedestrian.personal_mobility",
+    "human.pedestrian.police_officer",
+    "human.pedestrian.stroller",
+    "human.pedestrian.wheelchair",
+    "movable_object.barrier",
+    "movable_object.debris",
+    "movable_object.pushable_pullable",
+    "movable_object.trafficcone",
+    "static_object.bicycle_rack",
+    "vehicle.bicycle",
+    "vehicle.bus.bendy",
+    "vehicle.bus.rigid",
+    "vehicle.car",
+    "vehicle.construction",
+    "vehicle.emergency.ambulance",
+    "vehicle.emergency.police",
+    "vehicle.motorcycle",
+    "vehicle.trailer",
     "vehicle.truck",
 )
-ATTRIBUTES = ("vehicle.moving", "vehicle.stopped", "vehicle.parked", "pedestrian.moving", "pedestrian.standing")
+ATTRIBUTES = (
+    "vehicle.moving",
+    "vehicle.stopped",
+    "vehicle.parked",
+    "pedestrian.moving",
+    "pedestrian.standing",
+)
 VISIBILITY_LEVELS = {"1": "v0-40", "2": "v40-60", "3": "v60-80", "4": "v80-100"}
 
 
@@ -60,8 +82,10 @@ class SynthConfig:
 
     def key(self) -> str:
         blob = json.dumps(self.__dict__, sort_keys=True, default=list)
-        return f"synth-g{GENERATOR_VERSION}-s{self.seed}-n{self.num_scenes}x{self.keyframes_per_scene}-" \
-               f"{self.image_hw[1]}x{self.image_hw[0]}-{hashlib.sha256(blob.encode()).hexdigest()[:8]}"
+        return (
+            f"synth-g{GENERATOR_VERSION}-s{self.seed}-n{self.num_scenes}x{self.keyframes_per_scene}-"
+            f"{self.image_hw[1]}x{self.image_hw[0]}-{hashlib.sha256(blob.encode()).hexdigest()[:8]}"
+        )
 
 
 class _Tables:
@@ -117,8 +141,14 @@ def generate(out_dir: str | Path, config: SynthConfig | None = None) -> Path:
         tables.add("visibility", {"token": tok, "level": level, "description": f"visibility {level}"})
     channels = [LIDAR] + [c.channel for c in cameras(config.image_hw)]
     for ch in channels:
-        tables.add("sensor", {"token": tables.token("sensor", ch), "channel": ch,
-                              "modality": "lidar" if ch == LIDAR else "camera"})
+        tables.add(
+            "sensor",
+            {
+                "token": tables.token("sensor", ch),
+                "channel": ch,
+                "modality": "lidar" if ch == LIDAR else "camera",
+            },
+        )
     n_train = config.num_scenes - config.val_scenes
     for i in range(config.num_scenes):
         _write_scene(out, tables, config, i)
@@ -138,46 +168,93 @@ def _write_scene(out: Path, tables: _Tables, config: SynthConfig, index: int) ->
     scenario = make_scenario(kind, rng, duration)
     name = f"synth-{index:04d}"
     log_token, map_token = tables.token(name, "log"), tables.token(name, "map")
-    tables.add("log", {"token": log_token, "logfile": name, "vehicle": "synth", "date_captured": "2018-08-01",
-                       "location": "synth-town"})
+    tables.add(
+        "log",
+        {
+            "token": log_token,
+            "logfile": name,
+            "vehicle": "synth",
+            "date_captured": "2018-08-01",
+            "location": "synth-town",
+        },
+    )
     map_file = f"maps/{map_token}.png"
     (out / "maps").mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(out / map_file), np.zeros((8, 8), np.uint8))
-    tables.add("map", {"token": map_token, "log_tokens": [log_token], "category": "semantic_prior",
-                       "filename": map_file})
+    tables.add(
+        "map",
+        {"token": map_token, "log_tokens": [log_token], "category": "semantic_prior", "filename": map_file},
+    )
     calib = {}
     lidar_pose = lidar_to_ego()
-    calib[LIDAR] = tables.add("calibrated_sensor", {
-        "token": tables.token(name, "calib", LIDAR), "sensor_token": tables.token("sensor", LIDAR),
-        "translation": lidar_pose[:3, 3].tolist(), "rotation": rot_to_quat(lidar_pose[:3, :3]).tolist(),
-        "camera_intrinsic": []})
+    calib[LIDAR] = tables.add(
+        "calibrated_sensor",
+        {
+            "token": tables.token(name, "calib", LIDAR),
+            "sensor_token": tables.token("sensor", LIDAR),
+            "translation": lidar_pose[:3, 3].tolist(),
+            "rotation": rot_to_quat(lidar_pose[:3, :3]).tolist(),
+            "camera_intrinsic": [],
+        },
+    )
     cams = cameras(config.image_hw)
     for cam in cams:
-        calib[cam.channel] = tables.add("calibrated_sensor", {
-            "token": tables.token(name, "calib", cam.channel), "sensor_token": tables.token("sensor", cam.channel),
-            "translation": cam.cam_to_ego[:3, 3].tolist(), "rotation": rot_to_quat(cam.cam_to_ego[:3, :3]).tolist(),
-            "camera_intrinsic": cam.k.tolist()})
+        calib[cam.channel] = tables.add(
+            "calibrated_sensor",
+            {
+                "token": tables.token(name, "calib", cam.channel),
+                "sensor_token": tables.token("sensor", cam.channel),
+                "translation": cam.cam_to_ego[:3, 3].tolist(),
+                "rotation": rot_to_quat(cam.cam_to_ego[:3, :3]).tolist(),
+                "camera_intrinsic": cam.k.tolist(),
+            },
+        )
     samples = []
     for k in range(config.keyframes_per_scene):
         t = k * KEYFRAME_PERIOD_S
-        samples.append(tables.add("sample", {"token": tables.token(name, "sample", k),
-                                             "timestamp": _timestamp(index, t), "scene_token": tables.token(name),
-                                             "prev": "", "next": ""}))
+        samples.append(
+            tables.add(
+                "sample",
+                {
+                    "token": tables.token(name, "sample", k),
+                    "timestamp": _timestamp(index, t),
+                    "scene_token": tables.token(name),
+                    "prev": "",
+                    "next": "",
+                },
+            )
+        )
     _link(samples)
-    tables.add("scene", {"token": tables.token(name), "log_token": log_token, "nbr_samples": len(samples),
-                         "first_sample_token": samples[0]["token"], "last_sample_token": samples[-1]["token"],
-                         "name": name, "description": f"synthetic {kind}"})
+    tables.add(
+        "scene",
+        {
+            "token": tables.token(name),
+            "log_token": log_token,
+            "nbr_samples": len(samples),
+            "first_sample_token": samples[0]["token"],
+            "last_sample_token": samples[-1]["token"],
+            "name": name,
+            "description": f"synthetic {kind}",
+        },
+    )
 
     def ego_pose(t_s: float, label: str) -> tuple[dict, np.ndarray]:
         xy, yaw = scenario.ego_pose(np.array([t_s]))
         pose = _pose_matrix(xy[0], float(yaw[0]))
-        row = tables.add("ego_pose", {"token": tables.token(name, "ego_pose", label), "timestamp": _timestamp(index, t_s),
-                                      "rotation": rot_to_quat(pose[:3, :3]).tolist(),
-                                      "translation": pose[:3, 3].tolist()})
+        row = tables.add(
+            "ego_pose",
+            {
+                "token": tables.token(name, "ego_pose", label),
+                "timestamp": _timestamp(index, t_s),
+                "rotation": rot_to_quat(pose[:3, :3]).tolist(),
+                "translation": pose[:3, 3].tolist(),
+            },
+        )
         return row, pose
 
-    keyframe_points = _write_lidar(out, tables, config, scenario, name, index, samples, calib[LIDAR], ego_pose,
-                                   lidar_pose)
+    keyframe_points = _write_lidar(
+        out, tables, config, scenario, name, index, samples, calib[LIDAR], ego_pose, lidar_pose
+    )
     ground = road_polygons(scenario.road)
     categories = [a.category for a in scenario.agents]
     for cam in cams:
@@ -186,27 +263,74 @@ def _write_scene(out: Path, tables: _Tables, config: SynthConfig, index: int) ->
             t = k * KEYFRAME_PERIOD_S + cam.time_offset_s
             pose_row, ego = ego_pose(t, f"{cam.channel}/{k}")
             centres, sizes, yaws = scenario.agent_boxes(t)
-            rgb = render_camera(ego @ cam.cam_to_ego, cam.k, config.image_hw, ground, centres, sizes, yaws, categories)
+            rgb = render_camera(
+                ego @ cam.cam_to_ego, cam.k, config.image_hw, ground, centres, sizes, yaws, categories
+            )
             ts = _timestamp(index, t)
             filename = f"samples/{cam.channel}/{name}__{cam.channel}__{ts}.jpg"
             (out / filename).parent.mkdir(parents=True, exist_ok=True)
-            cv2.imwrite(str(out / filename), np.ascontiguousarray(rgb[:, :, ::-1]), [cv2.IMWRITE_JPEG_QUALITY, 90])
-            rows.append(tables.add("sample_data", _sample_data(
-                tables.token(name, cam.channel, k), sample["token"], pose_row["token"], calib[cam.channel]["token"],
-                ts, True, filename, "jpg", config.image_hw)))
+            cv2.imwrite(
+                str(out / filename), np.ascontiguousarray(rgb[:, :, ::-1]), [cv2.IMWRITE_JPEG_QUALITY, 90]
+            )
+            rows.append(
+                tables.add(
+                    "sample_data",
+                    _sample_data(
+                        tables.token(name, cam.channel, k),
+                        sample["token"],
+                        pose_row["token"],
+                        calib[cam.channel]["token"],
+                        ts,
+                        True,
+                        filename,
+                        "jpg",
+                        config.image_hw,
+                    ),
+                )
+            )
         _link(rows)
     _write_annotations(tables, scenario, name, samples, keyframe_points)
 
 
-def _sample_data(token: str, sample_token: str, pose_token: str, calib_token: str, ts: int, key: bool,
-                 filename: str, fileformat: str, hw: tuple[int, int]) -> dict:
-    return {"token": token, "sample_token": sample_token, "ego_pose_token": pose_token,
-            "calibrated_sensor_token": calib_token, "timestamp": ts, "fileformat": fileformat,
-            "is_key_frame": key, "height": hw[0], "width": hw[1], "filename": filename, "prev": "", "next": ""}
+def _sample_data(
+    token: str,
+    sample_token: str,
+    pose_token: str,
+    calib_token: str,
+    ts: int,
+    key: bool,
+    filename: str,
+    fileformat: str,
+    hw: tuple[int, int],
+) -> dict:
+    return {
+        "token": token,
+        "sample_token": sample_token,
+        "ego_pose_token": pose_token,
+        "calibrated_sensor_token": calib_token,
+        "timestamp": ts,
+        "fileformat": fileformat,
+        "is_key_frame": key,
+        "height": hw[0],
+        "width": hw[1],
+        "filename": filename,
+        "prev": "",
+        "next": "",
+    }
 
 
-def _write_lidar(out: Path, tables: _Tables, config: SynthConfig, scenario: Scenario, name: str, index: int,
-                 samples: list[dict], calib: dict, ego_pose, lidar_pose: np.ndarray) -> list[np.ndarray]:
+def _write_lidar(
+    out: Path,
+    tables: _Tables,
+    config: SynthConfig,
+    scenario: Scenario,
+    name: str,
+    index: int,
+    samples: list[dict],
+    calib: dict,
+    ego_pose,
+    lidar_pose: np.ndarray,
+) -> list[np.ndarray]:
     """All LiDAR readings at 10 Hz -> sample_data rows; returns each keyframe's points in the world frame."""
     rays, ring = _lidar_rays(config)
     per_key = round(KEYFRAME_PERIOD_S / LIDAR_PERIOD_S)
@@ -219,8 +343,9 @@ def _write_lidar(out: Path, tables: _Tables, config: SynthConfig, scenario: Scen
         centres, sizes, yaws = scenario.agent_boxes(t)
         close = np.linalg.norm(centres[:, :2] - sensor[:2, 3], axis=1) < config.lidar_range_m + 10
         dirs_world = rays @ sensor[:3, :3].T
-        dist, hit = raycast(sensor[:3, 3], dirs_world, centres[close], sizes[close], yaws[close],
-                            config.lidar_range_m)
+        dist, hit = raycast(
+            sensor[:3, 3], dirs_world, centres[close], sizes[close], yaws[close], config.lidar_range_m
+        )
         keep = hit != MISS
         xyz = rays[keep] * dist[keep, None]
         intensity = np.where(hit[keep] == GROUND, 8.0, 45.0)
@@ -230,18 +355,34 @@ def _write_lidar(out: Path, tables: _Tables, config: SynthConfig, scenario: Scen
         filename = f"{folder}/{LIDAR}/{name}__{LIDAR}__{ts}.pcd.bin"
         (out / filename).parent.mkdir(parents=True, exist_ok=True)
         write_lidar_points(out / filename, points)
-        sample_token = samples[j // per_key]["token"] if is_key else samples[max(0, -(-j // per_key))]["token"]
-        rows.append(tables.add("sample_data", _sample_data(
-            tables.token(name, LIDAR, j), sample_token, pose_row["token"], calib["token"], ts, is_key, filename,
-            "pcd", (0, 0))))
+        sample_token = (
+            samples[j // per_key]["token"] if is_key else samples[max(0, -(-j // per_key))]["token"]
+        )
+        rows.append(
+            tables.add(
+                "sample_data",
+                _sample_data(
+                    tables.token(name, LIDAR, j),
+                    sample_token,
+                    pose_row["token"],
+                    calib["token"],
+                    ts,
+                    is_key,
+                    filename,
+                    "pcd",
+                    (0, 0),
+                ),
+            )
+        )
         if is_key:
             keyframe_points.append(xyz @ sensor[:3, :3].T + sensor[:3, 3])
     _link(rows)
     return keyframe_points
 
 
-def _write_annotations(tables: _Tables, scenario: Scenario, name: str, samples: list[dict],
-                       keyframe_points: list[np.ndarray]) -> None:
+def _write_annotations(
+    tables: _Tables, scenario: Scenario, name: str, samples: list[dict], keyframe_points: list[np.ndarray]
+) -> None:
     chains: dict[str, list[dict]] = {}
     cat_token = {row["name"]: row["token"] for row in tables.rows["category"]}
     attr_token = {row["name"]: row["token"] for row in tables.rows["attribute"]}
@@ -261,16 +402,34 @@ def _write_annotations(tables: _Tables, scenario: Scenario, name: str, samples: 
                 attr = "pedestrian.moving" if agent.speed_mps > 0 else "pedestrian.standing"
             else:
                 attr = None
-            row = tables.add("sample_annotation", {
-                "token": tables.token(name, "ann", agent.name, k), "sample_token": sample["token"],
-                "instance_token": tables.token(name, "instance", agent.name), "visibility_token": visibility,
-                "attribute_tokens": [attr_token[attr]] if attr else [], "translation": centres[a].tolist(),
-                "size": sizes[a].tolist(), "rotation": yaw_to_quat(yaws[a]).tolist(), "prev": "", "next": "",
-                "num_lidar_pts": int(counts[a]), "num_radar_pts": 0})
+            row = tables.add(
+                "sample_annotation",
+                {
+                    "token": tables.token(name, "ann", agent.name, k),
+                    "sample_token": sample["token"],
+                    "instance_token": tables.token(name, "instance", agent.name),
+                    "visibility_token": visibility,
+                    "attribute_tokens": [attr_token[attr]] if attr else [],
+                    "translation": centres[a].tolist(),
+                    "size": sizes[a].tolist(),
+                    "rotation": yaw_to_quat(yaws[a]).tolist(),
+                    "prev": "",
+                    "next": "",
+                    "num_lidar_pts": int(counts[a]),
+                    "num_radar_pts": 0,
+                },
+            )
             chains.setdefault(agent.name, []).append(row)
     categories = {a.name: a.category for a in scenario.agents}
     for agent_name, rows in chains.items():
         _link(rows)
-        tables.add("instance", {"token": tables.token(name, "instance", agent_name),
-                                "category_token": cat_token[categories[agent_name]], "nbr_annotations": len(rows),
-                                "first_annotation_token": rows[0]["token"], "last_annotation_token": rows[-1]["token"]})
+        tables.add(
+            "instance",
+            {
+                "token": tables.token(name, "instance", agent_name),
+                "category_token": cat_token[categories[agent_name]],
+                "nbr_annotations": len(rows),
+                "first_annotation_token": rows[0]["token"],
+                "last_annotation_token": rows[-1]["token"],
+            },
+        )

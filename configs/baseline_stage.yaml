@@ -1,0 +1,36 @@
+# Baseline stage, for users without a UniDriveVLA checkpoint: train the perception and action experts
+# (perception losses + flow matching) over the frozen VLM, with no geometry stream — the paper's
+# "Baseline (no geometry stream)" row, and the starting point whose P and A the geometry stage inherits.
+# Defaults: the tiny model on the embedded synthetic data.
+seed_everything: 0
+model:
+  policy: model/tiny.yaml
+  loss_weights:
+    perception.detection: 1.0
+    perception.occupancy: 1.0
+    perception.map: 1.0
+    perception.ego_status: 1.0
+    action.flow: 1.0
+  drop_experts: [geometry]
+  optimizer:
+    lr: 1.0e-4
+    weight_decay: 1.0e-7
+    warmup_steps: 20
+data: data/demo.yaml
+trainer:
+  accelerator: auto
+  devices: 1
+  precision: 32-true
+  max_epochs: 4
+  log_every_n_steps: 10
+  logger:
+    class_path: lightning.pytorch.loggers.CSVLogger
+    init_args: {save_dir: runs, name: baseline_stage}
+  callbacks:
+    - class_path: vlga.training.StageFreezing
+      init_args:
+        trainable: ["perception.*", "action.*"]
+    - class_path: vlga.training.EMA
+      init_args: {momentum: 2.0e-4, warmup_steps: 2000}
+    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+      init_args: {save_last: true, filename: "{epoch}-{step}"}

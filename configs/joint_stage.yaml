@@ -1,0 +1,34 @@
+# Stage 2, joint (paper Sec. 3.5, App. B): the action expert is unfrozen and trained by flow matching;
+# L_pmap stays at weight 0.1. Starts from the geometry stage's output (model.init_from: that run's directory,
+# whose newest last.ckpt is used; or any .ckpt / exported .safetensors).
+# Defaults: the tiny model on the embedded synthetic data.
+# Paper settings on nuScenes: add `--config configs/nuscenes/joint_base.yaml` (or _large).
+seed_everything: 0
+model:
+  policy: model/tiny.yaml
+  loss_weights:
+    action.flow: 1.0
+    geometry.pointmap: 0.1
+  optimizer:
+    lr: 5.0e-5
+    weight_decay: 1.0e-7
+    warmup_steps: 20
+  init_from: runs/geometry_stage
+data: data/demo.yaml
+trainer:
+  accelerator: auto
+  devices: 1
+  precision: 32-true
+  max_epochs: 4
+  log_every_n_steps: 10
+  logger:
+    class_path: lightning.pytorch.loggers.CSVLogger
+    init_args: {save_dir: runs, name: joint_stage}
+  callbacks:
+    - class_path: vlga.training.StageFreezing
+      init_args:
+        trainable: ["geometry.*", "action.*"]
+    - class_path: vlga.training.EMA
+      init_args: {momentum: 2.0e-4, warmup_steps: 2000}
+    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+      init_args: {save_last: true, filename: "{epoch}-{step}"}

@@ -1,0 +1,69 @@
+"""`vlga fit` → `vlga test` → `vlga export` on the embedded demo, as the README runs them."""
+
+import json
+
+import torch
+from safetensors.torch import load_file
+
+from conftest import fast
+from vlga.cli import main
+
+
+def error_lines(capsys) -> list[str]:
+    """The error lines vlga printed; a traceback anywhere fails the test."""
+    text = capsys.readouterr().err
+    assert "Traceback" not in text
+    return [line for line in text.splitlines() if line.startswith("error:")]
+
+
+def test_fit_test_export_round_trip(workdir, capsys):
+    assert main(["fit", "--config", "configs/geometry_stage.yaml", *fast()]) == 0
+    ckpt = next(workdir.glob("runs/geometry_stage/version_*/checkpoints/last.ckpt"))
+    raw = torch.load(ckpt, map_location="cpu", weights_only=True)  # nothing in it needs unpickling
+    assert "vlga_ema" in raw and all(k.startswith("geometry.") for k in raw["vlga_ema"])
+
+    assert main(["test", "--config", "configs/geometry_stage.yaml", "--trainer.limit_test_batches", "1",
+                 "--trainer.enable_progress_bar", "false"]) == 0
+    out = capsys.readouterr().out
+    assert f"using checkpoint {ckpt.relative_to(workdir)}" in out
+    assert "with ego status" in out and "without ego status" in out
+    report = json.loads((ckpt.parent / "planning_metrics.json").read_text())
+    for setting in ("with ego status", "without ego status"):
+        for protocol in ("stp3", "uniad"):
+            assert set(report[setting][protocol]) >= {"L2_1s", "L2_2s", "L2_3s", "L2_avg", "col_avg"}
+    assert (ckpt.parent / "planning_metrics.csv").exists()
+
+    exported = workdir / "policy.safetensors"
+    assert main(["export", "--ckpt", str(ckpt.parent.parent), "--out", str(exported)]) == 0
+    weights = load_file(str(exported))
+    assert not any(".pointmap_decoder." in k for k in weights)  # training-only part is not exported
+    assert any(k.startswith("mot.experts.geometry.layers.") for k in weights)
+    # EMA weights are what gets exported
+    name = next(iter(raw["vlga_ema"]))
+    torch.testing.assert_close(weights[f"mot.experts.{name}"], raw["vlga_ema"][name])
+    # an existing export is never overwritten
+    before = exported.read_bytes()
+    assert main(["export", "--ckpt", str(ckpt), "--out", str(exported)]) == 2
+    assert exported.read_bytes() == before
+
+
+def test_bad_config_key_is_one_line(workdir, capsys):
+    assert main(["fit", "--config", "configs/geometry_stage.yaml", "--model.loss_wieghts", "{}"]) == 2
+    err = error_lines(capsys)
+    assert len(err) == 1 and "loss_wieghts" in err[0]
+
+
+def test_unknown_expert_is_one_line(workdir, capsys):
+    cfg = workdir / "configs/model/tiny.yaml"
+    cfg.write_text(cfg.read_text().replace("type: perception", "type: percepton"))
+    assert main(["fit", "--config", "configs/geometry_stage.yaml", *fast()]) == 2
+    err = error_lines(capsys)
+    assert len(err) == 1 and "unknown expert 'percepton'" in err[0] and "perception" in err[0]
+
+
+def test_bad_expert_config_key_is_one_line(workdir, capsys):
+    cfg = workdir / "configs/model/tiny.yaml"
+    cfg.write_text(cfg.read_text().replace("num_sample_steps: 10", "num_sampel_steps: 10"))
+    assert main(["fit", "--config", "configs/geometry_stage.yaml", *fast()]) == 2
+    err = error_lines(capsys)
+    assert len(err) == 1 and "model.experts.action.config: unknown key 'num_sampel_steps'" in err[0]
