@@ -1,6 +1,8 @@
 """`vlga fit` → `vlga test` → `vlga export` on the embedded demo, as the README runs them."""
 
 import json
+import subprocess
+import sys
 
 import torch
 from safetensors.torch import load_file
@@ -9,11 +11,11 @@ from conftest import fast
 from vlga.cli import main
 
 
-def error_lines(capsys) -> list[str]:
-    """The error lines vlga printed; a traceback anywhere fails the test."""
-    text = capsys.readouterr().err
-    assert "Traceback" not in text
-    return [line for line in text.splitlines() if line.startswith("error:")]
+def vlga(*args: str) -> tuple[int, list[str]]:
+    """Run the installed `vlga` as a user would; return its exit status and its error lines."""
+    proc = subprocess.run([sys.executable, "-m", "vlga.cli", *args], capture_output=True, text=True, timeout=300)
+    assert "Traceback" not in proc.stderr, proc.stderr[-2000:]
+    return proc.returncode, [line for line in proc.stderr.splitlines() if line.startswith("error:")]
 
 
 def test_fit_test_export_round_trip(workdir, capsys):
@@ -47,23 +49,20 @@ def test_fit_test_export_round_trip(workdir, capsys):
     assert exported.read_bytes() == before
 
 
-def test_bad_config_key_is_one_line(workdir, capsys):
-    assert main(["fit", "--config", "configs/geometry_stage.yaml", "--model.loss_wieghts", "{}"]) == 2
-    err = error_lines(capsys)
-    assert len(err) == 1 and "loss_wieghts" in err[0]
+def test_bad_config_key_is_one_line(workdir):
+    code, err = vlga("fit", "--config", "configs/geometry_stage.yaml", "--model.loss_wieghts", "{}")
+    assert code == 2 and len(err) == 1 and "loss_wieghts" in err[0]
 
 
-def test_unknown_expert_is_one_line(workdir, capsys):
+def test_unknown_expert_is_one_line(workdir):
     cfg = workdir / "configs/model/tiny.yaml"
     cfg.write_text(cfg.read_text().replace("type: perception", "type: percepton"))
-    assert main(["fit", "--config", "configs/geometry_stage.yaml", *fast()]) == 2
-    err = error_lines(capsys)
-    assert len(err) == 1 and "unknown expert 'percepton'" in err[0] and "perception" in err[0]
+    code, err = vlga("fit", "--config", "configs/geometry_stage.yaml", *fast())
+    assert code == 2 and len(err) == 1 and "unknown expert 'percepton'" in err[0] and "perception" in err[0]
 
 
-def test_bad_expert_config_key_is_one_line(workdir, capsys):
+def test_bad_expert_config_key_is_one_line(workdir):
     cfg = workdir / "configs/model/tiny.yaml"
     cfg.write_text(cfg.read_text().replace("num_sample_steps: 10", "num_sampel_steps: 10"))
-    assert main(["fit", "--config", "configs/geometry_stage.yaml", *fast()]) == 2
-    err = error_lines(capsys)
-    assert len(err) == 1 and "model.experts.action.config: unknown key 'num_sampel_steps'" in err[0]
+    code, err = vlga("fit", "--config", "configs/geometry_stage.yaml", *fast())
+    assert code == 2 and len(err) == 1 and "model.experts.action.config: unknown key 'num_sampel_steps'" in err[0]
