@@ -13,6 +13,7 @@ from vlga.data.collate import collate_samples
 from vlga.data.dataset import NuScenesDataset
 from vlga.data.prepare import load_prepared
 from vlga.data.sample import SampleConfig
+from vlga.data.sampler import EpochShuffleSampler
 from vlga.data.synth.cache import DEMO_VERSION, cache_dir, demo_root
 from vlga.data.tables import NuScenesTables
 
@@ -35,10 +36,12 @@ class NuScenesDataModule(L.LightningDataModule):
         train_split: str = "train",
         val_split: str = "val",
         cache_dir: str | None = None,
+        shuffle_seed: int = 0,
     ) -> None:
         """``root=None`` selects the embedded demo set (generated on first use; ``version`` is then ignored).
 
-        ``image_size`` is (H, W); ``cache_dir`` defaults to ``$VLGA_CACHE`` or ``~/.cache/vlga``.
+        ``image_size`` is (H, W); ``cache_dir`` defaults to ``$VLGA_CACHE`` or ``~/.cache/vlga``;
+        ``shuffle_seed``: training order is a function of (seed, epoch) only, so resumed runs match.
         """
         super().__init__()
         self.save_hyperparameters()
@@ -51,6 +54,7 @@ class NuScenesDataModule(L.LightningDataModule):
         self.max_boxes = max_boxes
         self.train_split, self.val_split = train_split, val_split
         self.cache_dir = cache_dir
+        self.shuffle_seed = shuffle_seed
         self.datasets: dict[str, NuScenesDataset] = {}
         self._resolved: tuple[str, str] | None = None
 
@@ -92,10 +96,11 @@ class NuScenesDataModule(L.LightningDataModule):
             self._dataset(self.val_split)
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
+        dataset = self._dataset(split)
         return DataLoader(
-            self._dataset(split),
+            dataset,
             batch_size=self.batch_size,
-            shuffle=shuffle,
+            sampler=EpochShuffleSampler(len(dataset), self.shuffle_seed) if shuffle else None,
             num_workers=self.num_workers,
             persistent_workers=self.persistent_workers,
             pin_memory=self.pin_memory,

@@ -1,0 +1,52 @@
+"""Each stage's YAML decides what trains: frozen parameters stay bit-identical and get no optimizer state."""
+
+import fnmatch
+
+import pytest
+import torch
+import yaml
+
+from conftest import fast
+from vlga.cli import build_cli
+from vlga.training.callbacks import StageFreezing
+
+STAGES = {"geometry_stage": {}, "joint_stage": {"--model.init_from": "null"}, "baseline_stage": {}}
+
+
+def trainable_patterns(stage: str) -> list[str]:
+    cfg = yaml.safe_load(open(f"configs/{stage}.yaml"))
+    (cb,) = [c for c in cfg["trainer"]["callbacks"] if c["class_path"].endswith("StageFreezing")]
+    return cb["init_args"]["trainable"]
+
+
+@pytest.mark.parametrize("stage", sorted(STAGES))
+def test_stage_trains_exactly_what_its_yaml_says(workdir, stage):
+    extra = [a for kv in STAGES[stage].items() for a in kv]
+    cli = build_cli(["--config", f"configs/{stage}.yaml", *fast("--trainer.limit_train_batches", "2", *extra)],
+                    run=False)
+    module = cli.model
+    before = {n: p.detach().clone() for n, p in module.policy.experts.named_parameters()}
+    cli.trainer.fit(module, cli.datamodule)
+
+    patterns = trainable_patterns(stage)
+    fixed = tuple(f"{n}.{part}." for n, e in module.policy.experts.items() for part in e.frozen_parts)
+    should_train = {n for n in before if any(fnmatch.fnmatchcase(n, p) for p in patterns) and not n.startswith(fixed)}
+    after = dict(module.policy.experts.named_parameters())
+    for name, old in before.items():
+        if name not in should_train:
+            assert torch.equal(after[name], old), f"{stage}: frozen {name} changed"
+            assert not after[name].requires_grad
+    changed = [n for n in should_train if not torch.equal(after[n], before[n])]
+    assert len(changed) > 0.5 * len(should_train), f"{stage}: only {len(changed)}/{len(should_train)} trained"
+
+    opt = cli.trainer.optimizers[0]
+    in_optimizer = {id(p) for g in opt.param_groups for p in g["params"]}
+    with_state = {id(p) for p in opt.state}
+    trainable_ids = {id(after[n]) for n in should_train}
+    assert in_optimizer == trainable_ids and with_state <= trainable_ids
+
+
+def test_unmatched_freezing_pattern_is_named(workdir):
+    cli = build_cli(["--config", "configs/geometry_stage.yaml", *fast()], run=False)
+    with pytest.raises(ValueError, match="pattern 'geometery.\\*' matches no parameter"):
+        StageFreezing(["geometery.*"]).apply(cli.model)
