@@ -1,13 +1,18 @@
-# Bench2Drive data: init args of vlga.data.bench2drive.Bench2DriveDataset (one set per split).
-# Stage schedule on Bench2Drive (paper Tab. 6, for the stage configs): 3 epochs in the geometry stage,
-# 7 epochs in the joint stage.
-root: data/bench2drive
-# Bench2DriveZoo's route split, e.g. data/splits/bench2drive_base_train_val_split.json of that repository.
-split_file: data/bench2drive/bench2drive_base_train_val_split.json
-train_split: train
-val_split: val
-image_size: [544, 960]        # H, W: 1600x900 -> 960x544 with per-axis intrinsics scaling
-lidar_sweeps: 0               # extra past sweeps in the GT pointmap; Bench2Drive sweeps are full 360 deg at 10 Hz
-max_box_distance_m: 75.0      # Bench2Drive converter's box range
-sample_stride: 1              # every recorded frame (10 Hz) is a sample
-frame_rate_hz: 10.0
+# Bench2Drive: the data block for `vlga fit` (see configs/bench2drive/*.yaml for the stage overlays).
+# Stage schedule on Bench2Drive (paper Tab. 6): 3 epochs in the geometry stage, 7 in the joint stage.
+class_path: vlga.data.bench2drive.datamodule.Bench2DriveDataModule
+init_args:
+  root: data/bench2drive
+  # Bench2DriveZoo's route split, e.g. data/splits/bench2drive_base_train_val_split.json of that repository.
+  split_file: data/bench2drive/bench2drive_base_train_val_split.json
+  train_split: train
+  val_split: val
+  image_size: [544, 960]        # H, W: 1600x900 -> 960x544 with per-axis intrinsics scaling
+  lidar_sweeps: 0               # extra past sweeps in the GT pointmap; Bench2Drive sweeps are full 360 deg at 10 Hz
+  max_box_distance_m: 75.0      # Bench2Drive converter's box range
+  sample_stride: 1              # every recorded frame (10 Hz) is a sample
+  frame_rate_hz: 10.0
+  batch_size: 1
+  num_workers: 8
+  persistent_workers: true
+  pin_memory: true

@@ -106,7 +106,8 @@ def build_cli(args: list[str], run: bool = True):
 
     # Passing the process's own argv explicitly makes LightningCLI warn about a double source.
     args_or_none = None if args == sys.argv[1:] else args
-    return VLGACLI(VLGAModule, NuScenesDataModule, args=args_or_none, run=run, seed_everything_default=0,
+    # Subclass mode: a plain `data:` block is the nuScenes/demo module; Bench2Drive names its class_path.
+    return VLGACLI(VLGAModule, NuScenesDataModule, subclass_mode_data=True, args=args_or_none, run=run, seed_everything_default=0,
                    save_config_kwargs={"overwrite": True}, parser_kwargs={"exit_on_error": False})
 
 
@@ -127,23 +128,10 @@ def experts_main(argv: list[str]) -> int:
 
 
 def _policy_from_checkpoint(path: str):
-    import torch
+    from vlga.checkpoints import latest_checkpoint
+    from vlga.policy import load_planner
 
-    from vlga.checkpoints import CheckpointError, latest_checkpoint, load_weights
-    from vlga.policy import VLGAPolicy
-    from vlga.training.module import _policy_from_dict
-
-    ckpt_path = latest_checkpoint(path)
-    try:
-        ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001
-        raise CheckpointError(f"{ckpt_path}: cannot read checkpoint ({type(exc).__name__})") from exc
-    hp = ckpt.get("hyper_parameters", {})
-    if "policy" not in hp:
-        raise CheckpointError(f"{ckpt_path}: no vlga policy hyper-parameters in this checkpoint")
-    policy = VLGAPolicy(_policy_from_dict(hp["policy"]))
-    load_weights(policy, ckpt_path)
-    return policy, ckpt_path
+    return load_planner(None, path).policy, latest_checkpoint(path)
 
 
 def export_main(argv: list[str]) -> int:

@@ -168,3 +168,54 @@ def load_policy_config(path: str) -> PolicyConfig:
     with open(path) as f:
         data = yaml.safe_load(f)
     return from_dict(PolicyConfig, data, f"{path}")
+
+
+#: Closed-loop agent ego-status settings -> the planner's conditioning source. "sensors" conditions on the
+#: measured status; "none" on the agent's zeroed status; "predicted" on P's self-prediction.
+AGENT_EGO_SOURCES = {"sensors": "gt", "gt": "gt", "none": "gt", "predicted": "predicted"}
+
+
+class CheckpointPlanner:
+    """A trained policy behind the closed-loop agent's ``plan(batch, ego_status_source)`` protocol."""
+
+    def __init__(self, policy: VLGAPolicy):
+        self.policy = policy.eval()
+
+    @torch.no_grad()
+    def plan(self, batch: dict[str, Tensor], ego_status_source: str) -> Tensor:
+        """uint8 (or [0, 1] float) images, B = 1 batches -> (B, 6, 2) waypoints, metres, LIDAR frame."""
+        if ego_status_source not in AGENT_EGO_SOURCES:
+            raise ValueError(f"ego_status_source: '{ego_status_source}' is not one of "
+                             f"{', '.join(AGENT_EGO_SOURCES)}")
+        images = batch["images"]
+        if images.dtype == torch.uint8:
+            batch = {**batch, "images": images.float().div(255.0)}
+        planner = self.policy.experts[self.policy.config.planner]
+        previous = planner.ego_status_source
+        planner.ego_status_source = AGENT_EGO_SOURCES[ego_status_source]
+        try:
+            return self.policy.plan(batch)["trajectory"].float()
+        finally:
+            planner.ego_status_source = previous
+
+
+def load_planner(config_path: str | None, checkpoint: str) -> CheckpointPlanner:
+    """A planner from a Lightning ``.ckpt`` (its own policy config; ``config_path`` may be None) or from an
+    exported ``.safetensors`` plus the ``configs/model/*.yaml`` it was trained with."""
+    from vlga.checkpoints import CheckpointError, latest_checkpoint, load_weights
+
+    path = latest_checkpoint(checkpoint)
+    if config_path:
+        config = load_policy_config(config_path)
+    elif path.suffix == ".ckpt":
+        from vlga.config import from_dict
+
+        hp = torch.load(path, map_location="cpu", weights_only=True).get("hyper_parameters", {})
+        if "policy" not in hp:
+            raise CheckpointError(f"{path}: no vlga policy hyper-parameters; pass the model config too")
+        config = from_dict(PolicyConfig, hp["policy"], f"{path}:hyper_parameters.policy")
+    else:
+        raise CheckpointError(f"{path}: a .safetensors export needs the model config (planner_config)")
+    policy = VLGAPolicy(config)
+    load_weights(policy, path)
+    return CheckpointPlanner(policy)

@@ -128,6 +128,13 @@ class Bench2DriveDataset(Dataset):
         path = anno_path(self.root / route, frame)
         return read_anno(path), path
 
+    def future_trajectory(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Sample ``i``'s (6, 2) future ego waypoints (m, current LiDAR frame) and mask, from annotations only."""
+        route, t = self.index[i]
+        anno, path = self._frame(route, t)
+        future = [self._frame(route, t + k * self.step) for k in range(1, FUTURE_STEPS + 1)]
+        return lidar_origins(lidar_world_to_vlga(anno, path), future)
+
     def __getitem__(self, i: int) -> dict[str, Any]:
         route, t = self.index[i]
         anno, path = now = self._frame(route, t)

@@ -1,0 +1,85 @@
+# VLGA-Base (paper Sec. 4.1, App. A): Qwen3-VL-2B as U; P and A as UniDriveVLA at 2B (1024 wide, FFN 2048);
+# G, its projector and the pointmap decoder sized to d_VLM = 2048; DVGT-2 (full) as the geometry backbone.
+# Weights are read from checkpoints/ in the layout README's "Using the real pretrained backbones" describes.
+# Maps 1:1 onto vlga.policy.PolicyConfig. FlexAttention is the GPU backend; use sdpa on CPU.
+mot:
+  rope_theta: 5000000.0
+  mrope_section: [24, 20, 20]
+  attention_backend: flex
+planner: action
+experts:
+  understanding:
+    type: understanding
+    config:
+      vocab_size: 151936
+      num_kv_heads: 8
+      head_dim: 128
+      rms_norm_eps: 1.0e-06
+      rope_theta: 5000000.0
+      mrope_section: [24, 20, 20]
+      hidden_size: 2048
+      intermediate_size: 6144
+      num_layers: 28
+      num_heads: 16
+      tie_word_embeddings: true
+      vision:
+        num_heads: 16
+        patch_size: 16
+        temporal_patch_size: 2
+        spatial_merge_size: 2
+        num_position_embeddings: 2304
+        hidden_act: gelu_pytorch_tanh
+        image_mean: [0.5, 0.5, 0.5]
+        image_std: [0.5, 0.5, 0.5]
+        depth: 24
+        hidden_size: 1024
+        intermediate_size: 4096
+        out_hidden_size: 2048
+        deepstack_visual_indexes: [5, 11, 17]
+      checkpoint: checkpoints/Qwen3-VL-2B-Instruct
+      gradient_checkpointing: true
+  perception:
+    type: perception
+    config:
+      hidden_size: 1024
+      intermediate_size: 2048
+      num_layers: 28
+      num_heads: 16
+      num_kv_heads: 8
+      head_dim: 128
+      sees: [understanding]
+      num_agent_queries: 900
+      num_map_queries: 100
+      num_occupancy_queries: 625
+      num_ego_queries: 1
+      checkpoint: checkpoints/unidrivevla_base_perception.safetensors
+      checkpoint_format: vlga
+      gradient_checkpointing: true
+  geometry:
+    type: geometry
+    config:
+      hidden_size: 2048
+      intermediate_size: 6144
+      num_layers: 28
+      num_heads: 16
+      num_kv_heads: 8
+      head_dim: 128
+      sees: [understanding, perception]
+      backbone_preset: full
+      backbone_checkpoint: checkpoints/dvgt2.pt
+      unshuffle: 2
+      decoder: {num_layers: 5, num_heads: 8, ffn_ratio: 4, head_hidden_size: 256}
+      supervision_stride: 1
+      gradient_checkpointing: true
+  action:
+    type: action
+    config:
+      hidden_size: 1024
+      intermediate_size: 2048
+      num_layers: 28
+      num_heads: 16
+      num_kv_heads: 8
+      head_dim: 128
+      sees: [understanding, perception, geometry]
+      num_sample_steps: 10
+      gradient_checkpointing: true

@@ -1,0 +1,18 @@
+# Paper settings (Sec. 4.1, App. B Tab. 6), VLGA-Base on nuScenes, geometry stage: 10 epochs, lr 1e-4,
+# AdamW wd 1e-7, effective batch 128 = 8 GPUs x 1 sample x 16 accumulation, bf16-mixed, DDP, EMA 2e-4 / 2000.
+# Use: vlga fit --config configs/geometry_stage.yaml --config configs/nuscenes/geometry_base.yaml
+model:
+  policy: ../model/vlga_base.yaml
+  optimizer: {lr: 1.0e-4, weight_decay: 1.0e-7, warmup_steps: 500}
+data: ../data/nuscenes.yaml
+trainer:
+  accelerator: gpu
+  devices: 8
+  strategy: ddp
+  precision: bf16-mixed
+  max_epochs: 10
+  accumulate_grad_batches: 16
+  log_every_n_steps: 50
+  logger:
+    class_path: lightning.pytorch.loggers.CSVLogger
+    init_args: {save_dir: runs, name: nuscenes_geometry_base}

@@ -1,0 +1,95 @@
+"""litgpt-style: every YAML under configs/ loads and validates; real-size models build on the meta device
+with the published sizes and the paper's token counts."""
+
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+from vlga.config import from_dict
+from vlga.policy import PolicyConfig, VLGAPolicy, load_policy_config
+
+CONFIGS = Path(__file__).parents[1] / "configs"
+STAGES = sorted(p.name for p in CONFIGS.glob("*_stage.yaml"))
+MODELS = sorted(p.name for p in (CONFIGS / "model").glob("*.yaml") if p.name.startswith(("tiny", "vlga_")))
+OVERLAYS = sorted(str(p.relative_to(CONFIGS)) for d in ("nuscenes", "bench2drive", "ablation")
+                  for p in (CONFIGS / d).glob("*.yaml"))
+
+
+def test_every_yaml_is_covered():
+    covered = set(STAGES) | {f"model/{m}" for m in MODELS} | set(OVERLAYS)
+    covered |= {"model/qwen3_vl_tiny.yaml", "model/qwen3_vl_2b.yaml", "model/qwen3_vl_8b.yaml",
+                "model/dvgt2_full.yaml", "data/demo.yaml", "data/nuscenes.yaml", "data/bench2drive.yaml"}
+    every = {str(p.relative_to(CONFIGS)) for p in CONFIGS.rglob("*.yaml")}
+    assert every <= covered, f"configs without a validating test: {sorted(every - covered)}"
+
+
+def parse_only(args: list[str]):
+    """LightningCLI's own parser and validation, without instantiating anything."""
+    from lightning.pytorch.cli import LightningCLI
+
+    from vlga.data.datamodule import NuScenesDataModule
+    from vlga.training.module import VLGAModule
+
+    class ParseOnly(LightningCLI):
+        def instantiate_classes(self):
+            pass
+
+    return ParseOnly(VLGAModule, NuScenesDataModule, subclass_mode_data=True, args=args, run=False,
+                     parser_kwargs={"exit_on_error": False}).config
+
+
+@pytest.mark.parametrize("stage", STAGES)
+def test_stage_config_validates(stage):
+    cfg = parse_only(["--config", str(CONFIGS / stage)])
+    assert cfg.model.loss_weights and cfg.trainer.callbacks
+
+
+@pytest.mark.parametrize("overlay", OVERLAYS)
+def test_overlay_validates_on_its_stage(overlay):
+    text = (CONFIGS / overlay).read_text()
+    stage = next(s for s in STAGES if s.removesuffix("_stage.yaml") in Path(overlay).stem) \
+        if overlay.startswith(("nuscenes", "bench2drive")) else "joint_stage.yaml"
+    assert "configs/" + stage in text or overlay.startswith("ablation"), f"{overlay} should name its stage"
+    parse_only(["--config", str(CONFIGS / stage), "--config", str(CONFIGS / overlay)])
+
+
+def test_tiny_builds_and_matches_its_policy_schema():
+    policy = VLGAPolicy(load_policy_config(str(CONFIGS / "model/tiny.yaml")))
+    assert list(policy.experts) == ["understanding", "perception", "geometry", "action"]
+
+
+def meta_policy(name: str) -> VLGAPolicy:
+    data = yaml.safe_load((CONFIGS / "model" / name).read_text())
+    for spec in data["experts"].values():  # architecture only: no weight files on this machine
+        for key in ("checkpoint", "backbone_checkpoint"):
+            spec["config"].pop(key, None)
+    with torch.device("meta"):
+        return VLGAPolicy(from_dict(PolicyConfig, data, name))
+
+
+def count(module) -> int:
+    return sum(p.numel() for p in module.parameters())
+
+
+@pytest.mark.parametrize("name, qwen_total, text_hidden", [("vlga_base.yaml", 2_127_532_032, 2048),
+                                                            ("vlga_large.yaml", 8_767_123_696, 4096)])
+def test_real_sizes_on_meta_device(name, qwen_total, text_hidden):
+    policy = meta_policy(name)
+    u, g = policy.experts["understanding"], policy.experts["geometry"]
+    # Published Qwen3-VL-2B / 8B-Instruct totals (vision tower + text decoder + head), within 1 %.
+    assert abs(count(u) - qwen_total) / qwen_total < 0.01
+    # Published DVGT-2 aggregator + DINOv3 ViT-L/16 encoder (its heads are not used by VLGA).
+    assert abs(count(g.backbone) - 1_210_261_504) / 1_210_261_504 < 0.01
+    assert u.config.hidden_size == text_hidden == g.config.hidden_size  # G sized to d_VLM (App. A)
+
+
+def test_paper_token_counts_at_960x544():
+    policy = meta_policy("vlga_base.yaml")
+    vision = policy.experts["understanding"].config.vision
+    merge = vision.patch_size * vision.spatial_merge_size
+    assert 6 * (544 // merge) * (960 // merge) == 6 * 510
+    geo = policy.experts["geometry"]
+    patches = 6 * (544 // geo.backbone.patch_size) * (960 // geo.backbone.patch_size)
+    assert patches == 12_240 and patches // geo.config.unshuffle ** 2 == 3_060
