@@ -1,6 +1,6 @@
 """Cached planning vs full recompute, and stage-aware geometry steps vs naive all-streams autograd.
 
-Usage: python benchmarks/mot_planning.py [--config configs/model/small.yaml] [--repeats 3]
+Usage: python benchmarks/mot_planning.py [--config configs/model/tiny.yaml] [--batch-size 2] [--repeats 3]
 Both contenders of each pair run in this process on the same inputs and weights.
 """
 
@@ -17,12 +17,14 @@ from vlga.policy import VLGAPolicy, load_policy_config
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def example_batch(policy: VLGAPolicy, batch_size: int) -> dict:
-    g = torch.Generator().manual_seed(0)
-    batch: dict = {}
-    for expert in policy.experts.values():
-        batch.update(expert.example_batch(batch_size, g))
-    return batch
+def demo_batch(batch_size: int) -> dict:
+    """One training batch of the embedded synthetic dataset, as the trainer would see it."""
+    from vlga.data.datamodule import NuScenesDataModule
+
+    dm = NuScenesDataModule(batch_size=batch_size)
+    dm.prepare_data()
+    dm.setup("fit")
+    return dm.on_after_batch_transfer(next(iter(dm.train_dataloader())), 0)
 
 
 def best_of(fn, repeats: int) -> float:
@@ -37,13 +39,13 @@ def best_of(fn, repeats: int) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--config", default=str(ROOT / "configs/model/small.yaml"))
+    ap.add_argument("--config", default=str(ROOT / "configs/model/tiny.yaml"))
     ap.add_argument("--batch-size", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     torch.manual_seed(0)
     policy = VLGAPolicy(load_policy_config(args.config)).eval()
-    batch = example_batch(policy, args.batch_size)
+    batch = demo_batch(args.batch_size)
     geometry, planner = "geometry", policy.config.planner
     steps = policy.experts[planner].config.num_sample_steps
 

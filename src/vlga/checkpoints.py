@@ -5,8 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file, save
+
 from torch import nn
+
+from vlga.atomic import atomic_write_bytes
 
 
 class CheckpointError(ValueError):
@@ -80,8 +83,4 @@ def export_safetensors(policy: nn.Module, out: str | Path) -> Path:
     out = Path(out)
     if out.exists():
         raise CheckpointError(f"{out}: already exists; refusing to overwrite (choose another --out)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    save_file(inference_state_dict(policy), str(tmp), metadata={"format": "pt", "producer": "vlga"})
-    tmp.replace(out)
-    return out
+    return atomic_write_bytes(out, save(inference_state_dict(policy), metadata={"format": "pt", "producer": "vlga"}))

@@ -21,6 +21,10 @@ def from_dict(cls: type[T], data: Mapping[str, Any] | None, where: str) -> T:
     unknown = sorted(set(data) - set(fields))
     if unknown:
         raise ConfigError(f"{where}: unknown key '{unknown[0]}' (valid keys: {', '.join(sorted(fields))})")
+    required = [n for n, f in fields.items() if f.default is dataclasses.MISSING
+                and f.default_factory is dataclasses.MISSING and n not in data]
+    if required:
+        raise ConfigError(f"{where}: missing required key '{required[0]}'")
     hints = typing.get_type_hints(cls)
     for key, value in data.items():
         data[key] = _coerce(hints[key], value, f"{where}.{key}")

@@ -2,8 +2,8 @@
 
 Example::
 
-    planner_config: configs/vlga_base.yaml   # relative paths are relative to this file
-    checkpoint: checkpoints/vlga_base.safetensors
+    checkpoint: checkpoints/vlga_base.safetensors   # a .ckpt carries its own model config
+    planner_config: configs/model/vlga_base.yaml    # relative paths are relative to this file
     ego_status_source: none                   # sensors | none | predicted
     dtype: bfloat16                           # bfloat16 | float32
     controller: {turn: {kp: 0.75, ki: 0.75, kd: 0.3, window: 40}}
@@ -31,8 +31,8 @@ DTYPES = ("bfloat16", "float32")
 class AgentConfig:
     """Everything ``VLGAAgent.setup`` reads. ``image_size`` is the model's (H, W)."""
 
-    planner_config: str
     checkpoint: str
+    planner_config: str | None = None  # the model YAML; needed for a .safetensors export, not for a .ckpt
     ego_status_source: str = "sensors"
     dtype: str = "bfloat16"
     device: str = "cuda"

@@ -15,7 +15,8 @@ from tqdm import tqdm
 
 from vlga.data.errors import DataError
 from vlga.data.sample import SampleBuilder, SampleConfig
-from vlga.data.store import atomic_write_bytes, decode_sample, file_sha256, write_sample
+from vlga.atomic import atomic_write_bytes
+from vlga.data.store import decode_sample, file_sha256, write_sample
 from vlga.data.tables import NuScenesTables
 
 FORMAT_VERSION = 1

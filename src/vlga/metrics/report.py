@@ -11,10 +11,10 @@ import csv
 import io
 import json
 import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
+from vlga.atomic import atomic_write_bytes
 from vlga.metrics.planning import METRIC_KEYS
 
 SETTINGS = ("with ego status", "without ego status")
@@ -84,20 +84,6 @@ def planning_table(results: Results) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    """Write text to path via a temporary file in the same directory and os.replace."""
-    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp_name, path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
-
-
 def write_report(results: Results, directory: str | os.PathLike) -> tuple[Path, Path]:
     """Write planning_metrics.json (as given, collision as fractions) and planning_metrics.csv (m, %)."""
     clean = _validated(results)
@@ -111,6 +97,6 @@ def write_report(results: Results, directory: str | os.PathLike) -> tuple[Path, 
     for setting, per_protocol in clean.items():
         writer.writerow([setting, *("" if v is None else repr(v) for v in _row_values(per_protocol))])
 
-    _write_atomic(json_path, json.dumps(clean, indent=2, sort_keys=False) + "\n")
-    _write_atomic(csv_path, buffer.getvalue())
+    atomic_write_bytes(json_path, (json.dumps(clean, indent=2, sort_keys=False) + "\n").encode())
+    atomic_write_bytes(csv_path, buffer.getvalue().encode())
     return json_path, csv_path

@@ -8,6 +8,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from vlga.atomic import atomic_write_bytes
+
 
 def check_bgr_image(image: np.ndarray, name: str = "image") -> np.ndarray:
     """Return image if it is a uint8 (H, W, 3) array, else raise naming the argument."""
@@ -19,7 +21,7 @@ def check_bgr_image(image: np.ndarray, name: str = "image") -> np.ndarray:
 
 
 def save_png(path: str | os.PathLike, image: np.ndarray) -> Path:
-    """Write a uint8 BGR (H, W, 3) image as PNG (via a temporary file and os.replace); returns the path."""
+    """Write a uint8 BGR (H, W, 3) image as PNG, atomically; returns the path."""
     check_bgr_image(image)
     out = Path(path)
     if out.suffix.lower() != ".png":
@@ -28,7 +30,4 @@ def save_png(path: str | os.PathLike, image: np.ndarray) -> Path:
     ok, encoded = cv2.imencode(".png", image)
     if not ok:
         raise OSError(f"OpenCV could not encode a PNG for {out}")
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_bytes(encoded.tobytes())
-    os.replace(tmp, out)
-    return out
+    return atomic_write_bytes(out, encoded.tobytes())
