@@ -1,6 +1,6 @@
 """Cached planning vs full recompute, and stage-aware geometry steps vs naive all-streams autograd.
 
-Usage: python benchmarks/mot_planning.py [--config configs/model/tiny.yaml] [--batch-size 2] [--repeats 3]
+Usage: python benchmarks/mot_planning.py [--config configs/model/small.yaml] [--batch-size 2] [--repeats 3]
 Both contenders of each pair run in this process on the same inputs and weights.
 """
 
@@ -39,7 +39,7 @@ def best_of(fn, repeats: int) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--config", default=str(ROOT / "configs/model/tiny.yaml"))
+    ap.add_argument("--config", default=str(ROOT / "configs/model/small.yaml"))
     ap.add_argument("--batch-size", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()

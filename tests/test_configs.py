@@ -12,7 +12,7 @@ from vlga.policy import PolicyConfig, VLGAPolicy, load_policy_config
 
 CONFIGS = Path(__file__).parents[1] / "configs"
 STAGES = sorted(p.name for p in CONFIGS.glob("*_stage.yaml"))
-MODELS = sorted(p.name for p in (CONFIGS / "model").glob("*.yaml") if p.name.startswith(("tiny", "vlga_")))
+MODELS = sorted(p.name for p in (CONFIGS / "model").glob("*.yaml") if p.name.startswith(("tiny", "small", "vlga_")))
 OVERLAYS = sorted(str(p.relative_to(CONFIGS)) for d in ("nuscenes", "bench2drive", "ablation")
                   for p in (CONFIGS / d).glob("*.yaml"))
 
