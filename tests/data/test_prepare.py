@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from vlga import atomic
 from vlga.data import store
 from vlga.data.dataset import NuScenesDataset
 from vlga.data.errors import DataError
@@ -100,7 +101,7 @@ def test_crash_during_write_leaves_no_file(tmp_path, monkeypatch):
     def crash(src, dst):
         raise OSError("disk full")
 
-    monkeypatch.setattr(store.os, "replace", crash)
+    monkeypatch.setattr(atomic.os, "replace", crash)
     sample = PreparedSample({"x": np.zeros(3, np.float32)}, {"sample_token": "t"})
     with pytest.raises(OSError):
         store.write_sample(tmp_path / "a.safetensors", sample)

@@ -66,3 +66,26 @@ def test_bad_expert_config_key_is_one_line(workdir):
     cfg.write_text(cfg.read_text().replace("num_sample_steps: 10", "num_sampel_steps: 10"))
     code, err = vlga("fit", "--config", "configs/geometry_stage.yaml", *fast())
     assert code == 2 and len(err) == 1 and "model.experts.action.config: unknown key 'num_sampel_steps'" in err[0]
+
+
+def test_predict_visualize_and_experts_after_fit(workdir, capsys):
+    assert main(["fit", "--config", "configs/geometry_stage.yaml", *fast()]) == 0
+    assert main(["predict", "--config", "configs/geometry_stage.yaml", "--trainer.limit_predict_batches", "1",
+                 "--trainer.enable_progress_bar", "false"]) == 0
+    (pred,) = workdir.glob("runs/geometry_stage/version_0/checkpoints/predictions_rank0.json")
+    rows = json.loads(pred.read_text())
+    assert len(rows) == 2 and all(len(r["trajectory_gt"]) == 6 and len(r["trajectory_predicted"][0]) == 2
+                                  for r in rows)
+
+    assert main(["visualize", "--config", "configs/geometry_stage.yaml", "--out", "pictures", "--num", "1"]) == 0
+    import cv2
+
+    pngs = sorted((workdir / "pictures").rglob("*.png"))
+    assert [p.name for p in pngs] == ["bev.png", "cameras.png", "panel.png"]
+    assert all(cv2.imread(str(p)) is not None for p in pngs)
+
+    capsys.readouterr()
+    assert main(["experts"]) == 0
+    rows = capsys.readouterr().out.splitlines()
+    assert rows[0].split() == ["name", "origin", "target"]
+    assert any(r.split()[:2] == ["geometry", "vlga"] for r in rows)

@@ -117,6 +117,9 @@ class NuScenesDataModule(L.LightningDataModule):
     def test_dataloader(self) -> DataLoader:
         return self._loader(self.val_split, shuffle=False)
 
+    def predict_dataloader(self) -> DataLoader:
+        return self._loader(self.val_split, shuffle=False)
+
     def on_after_batch_transfer(self, batch: dict, dataloader_idx: int) -> dict:
         """uint8 images (B, V, 3, H, W) -> float32 in [0, 1], on whatever device the batch now lives."""
         batch["images"] = batch["images"].to(torch.float32).div_(255.0)

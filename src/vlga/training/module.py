@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 from typing import Any
 
 import lightning.pytorch as pl
 import torch
 
+from vlga.atomic import atomic_write_bytes
 from vlga.checkpoints import load_weights
 from vlga.policy import PolicyConfig, VLGAPolicy
 from vlga.training.optim import OptimizerConfig, build_optimizer
@@ -47,6 +49,7 @@ class VLGAModule(pl.LightningModule):
         self.report_dir = report_dir
         self.loaded_ema: dict[str, torch.Tensor] | None = None
         self._metrics = None
+        self._predictions: list[dict[str, Any]] = []
         if init_from:
             load_weights(self.policy, init_from, strict=init_strict)
 
@@ -136,10 +139,22 @@ class VLGAModule(pl.LightningModule):
         return self.trainer.log_dir or self.trainer.default_root_dir
 
     def predict_step(self, batch: dict[str, Any], batch_idx: int) -> dict[str, Any]:
-        out = {"sample_token": batch.get("sample_token")}
+        """Planned trajectories (B, 6, 2) per ego-status source; ``vlga predict`` writes them as JSON."""
+        out = {"sample_token": list(batch["sample_token"])}
         for source in self.eval_ego_sources:
             out[f"trajectory_{source}"] = self.plan(batch, source).float().cpu()
+        self._predictions.append(out)
         return out
+
+    def on_predict_epoch_start(self) -> None:
+        self._predictions = []
+
+    def on_predict_epoch_end(self) -> None:
+        rows = [{"sample_token": token, **{k: v[i].tolist() for k, v in out.items() if k != "sample_token"}}
+                for out in self._predictions for i, token in enumerate(out["sample_token"])]
+        path = Path(self.report_dir or self._report_directory()) / f"predictions_rank{self.global_rank}.json"
+        atomic_write_bytes(path, json.dumps(rows, indent=1).encode())
+        print(f"predictions for {len(rows)} samples written to {path}")
 
 
 def _plain(obj: Any) -> Any:
