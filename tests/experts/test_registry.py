@@ -84,3 +84,38 @@ def test_bad_config_key_is_named():
 
     with pytest.raises(ConfigError, match=r"model.experts.act.config: unknown key 'hiden_size'"):
         experts.build("act", "action", {"hiden_size": 3})
+
+
+def test_yaml_config_uses_the_installed_plugin(installed_plugin, monkeypatch, tmp_path):
+    import torch
+    import yaml
+
+    from vlga.policy import VLGAPolicy, load_policy_config
+
+    monkeypatch.syspath_prepend(str(installed_plugin))
+    tiny = yaml.safe_load((Path(__file__).parents[2] / "configs/model/tiny.yaml").read_text())
+    heads = {k: tiny["experts"]["action"]["config"][k] for k in ("num_layers", "num_heads", "num_kv_heads", "head_dim")}
+    tiny["experts"] = {
+        "understanding": tiny["experts"]["understanding"],
+        "memory": {"type": "route_memory", "config": {"hidden_size": 24, "intermediate_size": 48, "num_queries": 3,
+                                                      "sees": ["understanding"], **heads}},
+        "action": {"type": "action", "config": {**tiny["experts"]["action"]["config"],
+                                                "sees": ["understanding", "memory"]}},
+    }
+    path = tmp_path / "with_plugin.yaml"
+    path.write_text(yaml.safe_dump(tiny, sort_keys=False))
+    policy = VLGAPolicy(load_policy_config(str(path))).eval()
+    assert type(policy.experts["memory"]).__name__ == "RouteMemoryExpert"
+    g = torch.Generator().manual_seed(0)
+    batch = {**policy.experts["understanding"].example_batch(2, g), **policy.experts["action"].example_batch(2, g)}
+    loss, parts = policy.losses(batch, {"action.flow": 1.0})
+    assert torch.isfinite(loss) and set(parts) == {"action.flow"}
+    traj = policy.plan(batch)["trajectory"]
+    assert traj.shape == (2, 6, 2) and torch.isfinite(traj).all()
+    # The action expert really reads the plugin's tokens: perturbing its queries changes the plan.
+    noise = torch.randn(2, 6, 2, generator=g)
+    before = policy.plan({**batch, "action_noise": noise})["trajectory"]
+    with torch.no_grad():
+        policy.experts["memory"].queries.add_(1.0)
+    after = policy.plan({**batch, "action_noise": noise})["trajectory"]
+    assert not torch.allclose(before, after)

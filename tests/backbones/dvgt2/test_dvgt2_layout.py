@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import pytest
 import torch
 
 from vlga.backbones.dvgt2 import DVGT2, DVGT2Config
@@ -60,7 +59,7 @@ def test_full_preset_token_counts_at_544x960():
 
 def test_yaml_config_equals_full_preset():
     # PyYAML arrives with lightning; it is not a direct dependency of vlga.
-    yaml = pytest.importorskip("yaml")
+    import yaml
     path = Path(__file__).parents[3] / "configs" / "model" / "dvgt2_full.yaml"
     config = from_dict(DVGT2Config, yaml.safe_load(path.read_text()), "dvgt2")
     assert config == DVGT2Config.preset("full")

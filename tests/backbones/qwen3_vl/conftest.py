@@ -11,7 +11,7 @@ TINY = QWEN3_VL_PRESETS["tiny"]
 
 
 def reference_config():
-    transformers = pytest.importorskip("transformers")
+    import transformers
     tok = demo_tokenizer()
     vision = TINY["vision"]
     return transformers.Qwen3VLConfig(
@@ -35,7 +35,7 @@ def reference_config():
 @pytest.fixture(scope="session")
 def reference(tmp_path_factory) -> tuple:
     """(transformers model in eval mode, its sharded checkpoint directory with the demo tokenizer.json)."""
-    transformers = pytest.importorskip("transformers")
+    import transformers
     torch.manual_seed(0)
     model = transformers.Qwen3VLForConditionalGeneration(reference_config()).eval()
     with torch.no_grad():  # off the init values (norms at 1, zero biases), so a swapped tensor shows

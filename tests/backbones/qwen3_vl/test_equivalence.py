@@ -93,7 +93,7 @@ def test_patchify_matches_the_documented_layout():
 
 
 def test_patchify_matches_transformers_image_processor():
-    pytest.importorskip("PIL")
+    import PIL  # noqa: F401 - the test extra installs Pillow for transformers' image processor
     from transformers.models.qwen2_vl.image_processing_pil_qwen2_vl import Qwen2VLImageProcessorPil
 
     processor = Qwen2VLImageProcessorPil(patch_size=16, temporal_patch_size=2, merge_size=2,

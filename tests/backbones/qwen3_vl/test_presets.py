@@ -51,6 +51,6 @@ def test_config_defaults_are_the_tiny_preset():
 
 @pytest.mark.parametrize("name", sorted(QWEN3_VL_PRESETS))
 def test_yaml_preset_files_equal_the_presets(name):
-    yaml = pytest.importorskip("yaml")
+    import yaml
     path = Path(__file__).parents[3] / "configs" / "model" / f"qwen3_vl_{name}.yaml"
     assert yaml.safe_load(path.read_text()) == QWEN3_VL_PRESETS[name]
