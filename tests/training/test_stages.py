@@ -50,3 +50,19 @@ def test_unmatched_freezing_pattern_is_named(workdir):
     cli = build_cli(["--config", "configs/geometry_stage.yaml", *fast()], run=False)
     with pytest.raises(ValueError, match="pattern 'geometery.\\*' matches no parameter"):
         StageFreezing(["geometery.*"]).apply(cli.model)
+
+
+def test_joint_stage_starts_from_the_geometry_stage_output(workdir):
+    from vlga.cli import main
+
+    assert main(["fit", "--config", "configs/geometry_stage.yaml", *fast()]) == 0
+    ckpt = next(workdir.glob("runs/geometry_stage/version_0/checkpoints/last.ckpt"))
+    ema = torch.load(ckpt, map_location="cpu", weights_only=True)["vlga_ema"]
+    cli = build_cli(["--config", "configs/joint_stage.yaml", *fast()], run=False)
+    params = dict(cli.model.policy.experts.named_parameters())
+    assert not all(torch.equal(params[k], v) for k, v in ema.items())  # a fresh model differs
+    cli.model.trainer = cli.trainer
+    cli.model.setup("fit")  # init_from is applied when a new fit starts
+    for name, value in ema.items():  # the geometry stage's EMA weights, decoder included
+        assert torch.equal(params[name], value), name
+    assert any(k.startswith("geometry.pointmap_decoder.") for k in ema)

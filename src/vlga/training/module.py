@@ -50,11 +50,14 @@ class VLGAModule(pl.LightningModule):
         self.loaded_ema: dict[str, torch.Tensor] | None = None
         self._metrics = None
         self._predictions: list[dict[str, Any]] = []
-        if init_from:
-            load_weights(self.policy, init_from, strict=init_strict)
+        self.init_from, self.init_strict = init_from, init_strict
 
     # --- data statistics ------------------------------------------------------------------------------
     def setup(self, stage: str) -> None:
+        # init_from seeds a *new* fit; evaluation and resumed fits restore their own checkpoint instead.
+        resuming = self._trainer is not None and self.trainer.ckpt_path is not None
+        if stage == "fit" and self.init_from and not resuming:
+            load_weights(self.policy, self.init_from, strict=self.init_strict)
         dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
         name = self.policy.config.planner
         planner = self.policy.experts[name] if name in self.policy.experts else None
