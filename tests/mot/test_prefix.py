@@ -58,3 +58,17 @@ def test_running_an_expert_without_what_it_sees_fails():
 
     with pytest.raises(ValueError, match="sees"):
         mot(streams(mot, b, "ga"))
+
+
+@torch.no_grad()
+def test_cached_step_compiles_as_one_graph():
+    """No in-place cache mutation and no data-dependent Python: the per-step A call traces without breaks."""
+    mot, b = vlga_like(), batch(4)
+    prefix = mot(streams(mot, b, "upg"), keep_kv=True).prefix
+
+    def step(x):
+        return mot({"a": mot.experts["a"].embed({"a": x}, {})}, prefix=prefix).hidden["a"]
+
+    compiled = torch.compile(step, backend="aot_eager", fullgraph=True)
+    for shift in (0.0, 1.0):
+        torch.testing.assert_close(compiled(b["a"] + shift), step(b["a"] + shift))
