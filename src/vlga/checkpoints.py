@@ -30,8 +30,27 @@ def latest_checkpoint(path: str | Path) -> Path:
     return found[-1]
 
 
+def external_prefixes(policy: nn.Module, frozen_only: bool = False) -> dict[str, str]:
+    """state-dict prefix -> source file, for the parts the experts load from their own files at build time
+    (only those now frozen, with ``frozen_only``: what a checkpoint may leave out)."""
+    out = {}
+    for name, expert in policy.mot.experts.items():
+        for part in expert.external_parts():
+            module = expert.get_submodule(part) if part else expert
+            if not frozen_only or not any(p.requires_grad for p in module.parameters()):
+                prefix = f"mot.experts.{name}." + (f"{part}." if part else "")
+                out[prefix] = _source_of(expert, part)
+    return out
+
+
+def _source_of(expert: nn.Module, part: str) -> str:
+    c = expert.config
+    return str(getattr(c, "backbone_checkpoint", None) if part == "backbone" else getattr(c, "checkpoint", None))
+
+
 def read_state_dict(path: str | Path, prefer_ema: bool = True) -> dict[str, torch.Tensor]:
-    """Policy weights from a ``.safetensors`` export or a Lightning ``.ckpt`` (EMA weights when present)."""
+    """Policy weights from a ``.safetensors`` export or a Lightning ``.ckpt`` (EMA weights when present).
+    A ``.ckpt`` leaves out frozen parts reloaded from their own files; those keys are simply absent."""
     path = latest_checkpoint(path)
     try:
         if path.suffix == ".safetensors":
@@ -52,8 +71,9 @@ def load_weights(policy: nn.Module, path: str | Path, strict: bool = True) -> No
     """Load into ``policy``; any missing, unexpected or mis-shaped key fails naming it before anything changes."""
     state = read_state_dict(path)
     own = policy.state_dict()
-    # Exports omit training-only parts (the pointmap decoder); their absence is expected.
-    optional = _training_only_prefixes(policy)
+    # Exports omit training-only parts (the pointmap decoder) and checkpoints omit frozen parts that the
+    # experts already loaded from their own files; their absence is expected.
+    optional = _training_only_prefixes(policy) + tuple(external_prefixes(policy))
     missing = [k for k in own if k not in state and not k.startswith(optional)]
     unexpected = [k for k in state if k not in own]
     shaped = [k for k in state if k in own and state[k].shape != own[k].shape]

@@ -108,6 +108,12 @@ class Expert(nn.Module, ABC):
         Experts that decode in one pass return None."""
         return None
 
+    def external_parts(self) -> tuple[str, ...]:
+        """Submodules ("" = the whole expert) whose weights this config loads from files of their own (a
+        pretrained checkpoint). While frozen they are left out of training checkpoints and reloaded from
+        those files, so a 2B/8B run does not write its frozen backbones into every ``.ckpt``."""
+        return ()
+
     def example_batch(self, batch_size: int, generator: torch.Generator) -> dict[str, Any]:
         """Minimal valid inputs for :meth:`embed`; used by the contract tests and by plugin authors."""
         raise NotImplementedError(f"{type(self).__name__} provides no example_batch")

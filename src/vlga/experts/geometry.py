@@ -80,6 +80,9 @@ class GeometryExpert(Expert):
             config.hidden_size, self.stride_px // config.supervision_stride, config.decoder
         )
 
+    def external_parts(self) -> tuple[str, ...]:
+        return ("backbone",) if self.config.backbone_checkpoint else ()
+
     def train(self, mode: bool = True) -> "GeometryExpert":
         super().train(mode)
         self.backbone.eval()  # frozen: its norms/dropout never switch to training behaviour

@@ -118,6 +118,12 @@ class PerceptionExpert(Expert):
             if config.freeze_checkpoint:
                 self.requires_grad_(False)
 
+    def external_parts(self) -> tuple[str, ...]:
+        if not self.config.checkpoint:
+            return ()
+        # UniDriveVLA's file holds only the MoT layers and final norm; vlga's holds the whole expert.
+        return ("",) if self.config.checkpoint_format == "vlga" else ("layers", "norm")
+
     def load_checkpoint(self, path: str, checkpoint_format: str) -> None:
         state = load_file(path)
         if checkpoint_format == "unidrivevla":

@@ -87,6 +87,9 @@ class UnderstandingExpert(Expert):
             tied_head = ("lm_head.weight",) if config.tie_word_embeddings else ()
             load_weights(self, config.checkpoint, ignore=tied_head)
 
+    def external_parts(self) -> tuple[str, ...]:
+        return ("",) if self.config.checkpoint else ()
+
     @staticmethod
     def _tokenizer(config: UnderstandingConfig) -> Tokenizer:
         if config.tokenizer:

@@ -11,7 +11,7 @@ import lightning.pytorch as pl
 import torch
 
 from vlga.atomic import atomic_write_bytes
-from vlga.checkpoints import load_weights
+from vlga.checkpoints import CheckpointError, external_prefixes, load_weights
 from vlga.policy import PolicyConfig, VLGAPolicy
 from vlga.training.optim import OptimizerConfig, build_optimizer
 
@@ -85,8 +85,27 @@ class VLGAModule(pl.LightningModule):
         total = self.trainer.estimated_stepping_batches if self._trainer is not None else 1
         return build_optimizer(self, self.optimizer_config, int(total))
 
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        """Leave out frozen parts that their experts reload from their own files (the VLM, DVGT-2, P)."""
+        external = {f"policy.{k}": v for k, v in external_prefixes(self.policy, frozen_only=True).items()}
+        if external:
+            prefixes = tuple(external)
+            checkpoint["state_dict"] = {k: v for k, v in checkpoint["state_dict"].items()
+                                        if not k.startswith(prefixes)}
+            checkpoint["vlga_external"] = external
+
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         self.loaded_ema = checkpoint.get("vlga_ema")
+        recorded = checkpoint.get("vlga_external", {})
+        current = {f"policy.{k}": v for k, v in external_prefixes(self.policy).items()}
+        for prefix, source in recorded.items():
+            if current.get(prefix) != source:
+                raise CheckpointError(f"checkpoint left '{prefix}' to be loaded from {source}, but this model's "
+                                      f"config loads it from {current.get(prefix)}; use the run's own config")
+        if recorded:  # those tensors were loaded from their files when the experts were built
+            own = self.state_dict()
+            prefixes = tuple(recorded)
+            checkpoint["state_dict"].update({k: v for k, v in own.items() if k.startswith(prefixes)})
 
     # --- evaluation -----------------------------------------------------------------------------------
     def _planning_metrics(self):
