@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -125,6 +126,8 @@ class PerceptionExpert(Expert):
         return ("",) if self.config.checkpoint_format == "vlga" else ("layers", "norm")
 
     def load_checkpoint(self, path: str, checkpoint_format: str) -> None:
+        if not Path(path).is_file():
+            raise FileNotFoundError(f"perception.checkpoint {path}: no such file")
         state = load_file(path)
         if checkpoint_format == "unidrivevla":
             key_map = unidrivevla_key_map(self.config.num_layers)
