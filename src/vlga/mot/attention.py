@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any, Literal
 
+import torch
 import torch.nn.functional as F
 from torch import Tensor
 
@@ -30,9 +32,17 @@ class AttentionPlan:
 
     def __call__(self, q: Tensor, k: Tensor, v: Tensor) -> Tensor:
         """q (B, H, Nq, Dh), k/v (B, Hkv, Nk, Dh) -> (B, H, Nq, Dh)."""
+        # Under autocast RoPE (fp32 tables) promotes q/k while v stays bf16; kernels want one dtype.
+        q, k = q.to(v.dtype), k.to(v.dtype)
         gqa = q.shape[1] != k.shape[1]
         if self.backend == "sdpa":
             return F.scaled_dot_product_attention(q, k, v, attn_mask=self.mask, enable_gqa=gqa)
-        from torch.nn.attention.flex_attention import flex_attention
+        return _flex(q.is_cuda)(q, k, v, block_mask=self.mask, enable_gqa=gqa)
 
-        return flex_attention(q, k, v, block_mask=self.mask, enable_gqa=gqa)
+
+@functools.cache
+def _flex(cuda: bool):
+    """FlexAttention needs torch.compile to generate its fused kernel on GPU; eager elsewhere (CPU tests)."""
+    from torch.nn.attention.flex_attention import flex_attention
+
+    return torch.compile(flex_attention, dynamic=False) if cuda else flex_attention
