@@ -22,6 +22,9 @@ class PointmapDecoderConfig:
     num_heads: int = 8
     ffn_ratio: int = 4
     head_hidden_size: int = 256
+    # The head's xyz outputs are in units of this many metres: driving scenes span tens of metres, and a
+    # unit-scale head would otherwise spend its early training just growing its output range.
+    xyz_scale_m: float = 10.0
 
 
 def sincos_2d(h: int, w: int, dim: int, device: torch.device) -> Tensor:
@@ -50,6 +53,7 @@ class PointmapDecoder(nn.Module):
     def __init__(self, hidden_size: int, upsample: int, config: PointmapDecoderConfig):
         super().__init__()
         self.upsample = upsample
+        self.xyz_scale_m = config.xyz_scale_m
         layer = nn.TransformerEncoderLayer(
             hidden_size,
             config.num_heads,
@@ -74,4 +78,4 @@ class PointmapDecoder(nn.Module):
         x = x + sincos_2d(h, w, x.shape[-1], x.device).to(x.dtype)
         x = self.head(self.norm(self.blocks(x)))
         x = shuffle_grid(rearrange(x, "(b v) (h w) c -> b v h w c", v=num_views, h=h), self.upsample)
-        return x[..., :3], x[..., 3]
+        return x[..., :3] * self.xyz_scale_m, x[..., 3]
