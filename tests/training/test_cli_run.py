@@ -43,6 +43,17 @@ def test_fit_test_export_round_trip(workdir, capsys):
     # EMA weights are what gets exported
     name = next(iter(raw["vlga_ema"]))
     torch.testing.assert_close(weights[f"mot.experts.{name}"], raw["vlga_ema"][name])
+    # the export plans exactly like the checkpoint it came from (EMA weights in both)
+    from vlga.data.datamodule import NuScenesDataModule
+    from vlga.policy import load_planner
+
+    dm = NuScenesDataModule(batch_size=1)
+    dm.setup("validate")
+    batch = next(iter(dm.val_dataloader()))
+    batch["action_noise"] = torch.randn(1, 6, 2, generator=torch.Generator().manual_seed(0))
+    from_ckpt = load_planner(None, str(ckpt)).plan(batch, "sensors")
+    from_export = load_planner("configs/model/tiny.yaml", str(exported)).plan(batch, "sensors")
+    torch.testing.assert_close(from_export, from_ckpt)
     # an existing export is never overwritten
     before = exported.read_bytes()
     assert main(["export", "--ckpt", str(ckpt), "--out", str(exported)]) == 2
