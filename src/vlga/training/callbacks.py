@@ -94,9 +94,24 @@ class EMA(Callback):
                     params[n].copy_(b)
                 self._backup = None
 
-    on_validation_start = on_validation_end = lambda self, trainer, pl_module: self._swap(pl_module)
-    on_test_start = on_test_end = lambda self, trainer, pl_module: self._swap(pl_module)
-    on_predict_start = on_predict_end = lambda self, trainer, pl_module: self._swap(pl_module)
+    # Evaluation runs on the averaged weights: swap them in at the start, back out at the end.
+    def on_validation_start(self, trainer, pl_module):
+        self._swap(pl_module)
+
+    def on_validation_end(self, trainer, pl_module):
+        self._swap(pl_module)
+
+    def on_test_start(self, trainer, pl_module):
+        self._swap(pl_module)
+
+    def on_test_end(self, trainer, pl_module):
+        self._swap(pl_module)
+
+    def on_predict_start(self, trainer, pl_module):
+        self._swap(pl_module)
+
+    def on_predict_end(self, trainer, pl_module):
+        self._swap(pl_module)
 
     def on_save_checkpoint(self, trainer, pl_module, checkpoint):
         if self.shadow is not None:
