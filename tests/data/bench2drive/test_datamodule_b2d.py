@@ -1,0 +1,23 @@
+"""Bench2Drive behind the shared DataModule: batches in the common format and action statistics."""
+
+import json
+
+import torch
+
+from vlga.data.bench2drive.datamodule import Bench2DriveDataModule
+from vlga.data.bench2drive.synth import SynthRoute, write_synth_route
+
+
+def test_batches_and_action_stats_from_a_generated_route(tmp_path):
+    route = SynthRoute(speed_mps=4.0, image_hw=(36, 64))
+    write_synth_route(tmp_path, route)
+    (tmp_path / "splits.json").write_text(json.dumps({"train": [route.name], "val": [route.name]}))
+    dm = Bench2DriveDataModule(root=str(tmp_path), image_size=(32, 64), sample_stride=5, batch_size=2)
+    dm.setup("fit")
+    batch = dm.on_after_batch_transfer(next(iter(dm.train_dataloader())), 0)
+    assert batch["images"].dtype == torch.float32 and batch["images"].shape[1:] == (6, 3, 32, 64)
+    assert batch["ego_fut_traj"].shape == (2, 6, 2) and batch["occupancy"].shape == (2, 6, 200, 200)
+    stats = dm.action_stats()
+    # Straight at 4 m/s: every 0.5 s delta is (0, 2) m along the LiDAR y axis, so mean (0, 2) and std 0.
+    torch.testing.assert_close(stats["mean"], torch.tensor([0.0, 2.0]), atol=1e-3, rtol=0)
+    assert float(stats["std"].max()) < 1e-3
