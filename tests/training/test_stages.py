@@ -36,8 +36,9 @@ def test_stage_trains_exactly_what_its_yaml_says(workdir, stage):
         if name not in should_train:
             assert torch.equal(after[name], old), f"{stage}: frozen {name} changed"
             assert not after[name].requires_grad
-    changed = [n for n in should_train if not torch.equal(after[n], before[n])]
-    assert len(changed) > 0.5 * len(should_train), f"{stage}: only {len(changed)}/{len(should_train)} trained"
+    # Every trainable parameter must receive a gradient (DDP stalls on a trainable parameter without one).
+    unchanged = sorted(n for n in should_train if torch.equal(after[n], before[n]))
+    assert not unchanged, f"{stage}: trainable but never updated: {unchanged[:5]} ({len(unchanged)} in all)"
 
     opt = cli.trainer.optimizers[0]
     in_optimizer = {id(p) for g in opt.param_groups for p in g["params"]}
