@@ -5,17 +5,10 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from vlga.data.tables import CAMERAS
 from vlga.viz.image_io import check_bgr_image
 
-CAMERA_NAMES = (
-    "CAM_FRONT",
-    "CAM_FRONT_RIGHT",
-    "CAM_FRONT_LEFT",
-    "CAM_BACK",
-    "CAM_BACK_LEFT",
-    "CAM_BACK_RIGHT",
-)
-# Indices into CAMERA_NAMES for the rig layout: front-left, front, front-right / back-left, back, back-right.
+# Indices into CAMERAS for the rig layout: front-left, front, front-right / back-left, back, back-right.
 RIG_LAYOUT = ((2, 0, 1), (4, 3, 5))
 LABEL_BGR = (255, 255, 255)
 
@@ -38,13 +31,13 @@ def _label(image: np.ndarray, text: str, height_px: int) -> np.ndarray:
 
 
 def camera_rig(cameras_bgr: np.ndarray) -> np.ndarray:
-    """Six (H, W, 3) BGR views in CAMERA_NAMES order -> (2H, 3W, 3) grid, each view labelled."""
-    if len(cameras_bgr) != len(CAMERA_NAMES):
-        raise ValueError(f"cameras_bgr must hold {len(CAMERA_NAMES)} views, got {len(cameras_bgr)}")
+    """Six (H, W, 3) BGR views in CAMERAS order -> (2H, 3W, 3) grid, each view labelled."""
+    if len(cameras_bgr) != len(CAMERAS):
+        raise ValueError(f"cameras_bgr must hold {len(CAMERAS)} views, got {len(cameras_bgr)}")
     views = [check_bgr_image(v, "cameras_bgr[i]").copy() for v in cameras_bgr]
     if len({v.shape for v in views}) != 1:
         raise ValueError("cameras_bgr views must share one (H, W, 3) shape")
-    views = [_label(v, name, v.shape[0]) for v, name in zip(views, CAMERA_NAMES, strict=True)]
+    views = [_label(v, name, v.shape[0]) for v, name in zip(views, CAMERAS, strict=True)]
     return np.vstack([np.hstack([views[i] for i in row]) for row in RIG_LAYOUT])
 
 
