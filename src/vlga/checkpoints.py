@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 from safetensors.torch import load_file, save
-
 from torch import nn
 
 from vlga.atomic import atomic_write_bytes
@@ -48,28 +48,40 @@ def _source_of(expert: nn.Module, part: str) -> str:
     return str(getattr(c, "backbone_checkpoint", None) if part == "backbone" else getattr(c, "checkpoint", None))
 
 
-def read_state_dict(path: str | Path, prefer_ema: bool = True) -> dict[str, torch.Tensor]:
-    """Policy weights from a ``.safetensors`` export or a Lightning ``.ckpt`` (EMA weights when present).
-    A ``.ckpt`` leaves out frozen parts reloaded from their own files; those keys are simply absent."""
-    path = latest_checkpoint(path)
-    try:
-        if path.suffix == ".safetensors":
-            return load_file(str(path))
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001 - any read failure becomes one line naming the file
-        raise CheckpointError(f"{path}: cannot read checkpoint ({type(exc).__name__}: {exc})".splitlines()[0]) from exc
-    if "state_dict" not in ckpt:
-        raise CheckpointError(f"{path}: not a Lightning checkpoint (no 'state_dict')")
-    state = {k.removeprefix("policy."): v for k, v in ckpt["state_dict"].items() if k.startswith("policy.")}
-    ema = ckpt.get("vlga_ema") if prefer_ema else None
-    for name, value in (ema or {}).items():
-        state[f"mot.experts.{name}"] = value
-    return state
+@dataclass(frozen=True)
+class Checkpoint:
+    """One read of a ``.safetensors`` export or a Lightning ``.ckpt``.
+
+    state: policy weights (EMA where the checkpoint has them); a ``.ckpt`` leaves out frozen parts reloaded
+    from their own files, so those keys are simply absent. hyper_parameters: empty for an export.
+    """
+
+    path: Path
+    state: dict[str, torch.Tensor]
+    hyper_parameters: dict
+
+    @staticmethod
+    def read(path: str | Path, prefer_ema: bool = True) -> "Checkpoint":
+        path = latest_checkpoint(path)
+        try:
+            if path.suffix == ".safetensors":
+                return Checkpoint(path, load_file(str(path)), {})
+            raw = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as exc:  # noqa: BLE001 - any read failure becomes one line naming the file
+            raise CheckpointError(f"{path}: cannot read checkpoint ({type(exc).__name__}: {exc})".splitlines()[0]) from exc
+        if "state_dict" not in raw:
+            raise CheckpointError(f"{path}: not a Lightning checkpoint (no 'state_dict')")
+        state = {k.removeprefix("policy."): v for k, v in raw["state_dict"].items() if k.startswith("policy.")}
+        ema = raw.get("vlga_ema") if prefer_ema else None
+        for name, value in (ema or {}).items():
+            state[f"mot.experts.{name}"] = value
+        return Checkpoint(path, state, raw.get("hyper_parameters", {}))
 
 
-def load_weights(policy: nn.Module, path: str | Path, strict: bool = True) -> None:
+def load_weights(policy: nn.Module, source: str | Path | Checkpoint, strict: bool = True) -> None:
     """Load into ``policy``; any missing, unexpected or mis-shaped key fails naming it before anything changes."""
-    state = read_state_dict(path)
+    ckpt = source if isinstance(source, Checkpoint) else Checkpoint.read(source)
+    state, where = ckpt.state, ckpt.path
     own = policy.state_dict()
     # Exports omit training-only parts (the pointmap decoder) and checkpoints omit frozen parts that the
     # experts already loaded from their own files; their absence is expected.
@@ -77,7 +89,6 @@ def load_weights(policy: nn.Module, path: str | Path, strict: bool = True) -> No
     missing = [k for k in own if k not in state and not k.startswith(optional)]
     unexpected = [k for k in state if k not in own]
     shaped = [k for k in state if k in own and state[k].shape != own[k].shape]
-    where = latest_checkpoint(path)
     if shaped:
         k = shaped[0]
         raise CheckpointError(f"{where}: tensor '{k}' has shape {tuple(state[k].shape)}, model expects "

@@ -26,25 +26,13 @@ def _tool(target: str) -> Callable[[list[str]], int]:
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
-    """Exceptions that mean bad input: printed as one line, exit status 2."""
-    from vlga.checkpoints import CheckpointError
-    from vlga.config import ConfigError
+    """Exceptions that mean bad input, printed as one line with exit status 2: vlga's config, checkpoint and
+    data errors are ValueErrors; a config-derived missing key is a KeyError; plus the parser's own errors."""
+    from jsonargparse import ArgumentError
+
     from vlga.experts.registry import ExpertRegistryError
 
-    errors: list[type[BaseException]] = [CheckpointError, ConfigError, ExpertRegistryError, FileNotFoundError]
-    try:
-        from vlga.data.errors import DataError
-
-        errors.append(DataError)
-    except ImportError:
-        pass
-    try:
-        from jsonargparse import ArgumentError
-
-        errors.append(ArgumentError)
-    except ImportError:
-        pass
-    return tuple(errors)
+    return (ValueError, KeyError, ExpertRegistryError, FileNotFoundError, ArgumentError)
 
 
 def _one_line(exc: BaseException) -> str:
@@ -62,13 +50,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if command in TOOLS:
             return int(_tool(TOOLS[command])(argv[1:]) or 0)
         if command in LIGHTNING:
-            run_lightning(argv)
+            build_cli(argv)
             return 0
     except _user_errors() as exc:
-        print(f"error: {_one_line(exc)}", file=sys.stderr)
-        return 2
-    except (KeyError, ValueError) as exc:
-        # Config-derived failures raised while building the model name their key; keep them one line.
         print(f"error: {_one_line(exc)}", file=sys.stderr)
         return 2
     print(f"error: unknown command '{command}'. {USAGE}", file=sys.stderr)
@@ -76,6 +60,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 # --- Lightning -----------------------------------------------------------------------------------------
+def run_dir(trainer) -> Path:
+    """Where this config's runs live (``<logger save_dir>/<name>``); its newest last.ckpt is "the run's"."""
+    logger = trainer.logger
+    return Path(logger.save_dir) / logger.name if logger is not None else Path(trainer.default_root_dir)
+
+
 def build_cli(args: list[str], run: bool = True):
     from lightning.pytorch.cli import LightningCLI
 
@@ -89,9 +79,7 @@ def build_cli(args: list[str], run: bool = True):
                 return
             from vlga.checkpoints import latest_checkpoint
 
-            logger = self.trainer.logger
-            run_dir = Path(logger.save_dir) / logger.name if logger is not None else Path(self.trainer.default_root_dir)
-            found = latest_checkpoint(run_dir)
+            found = latest_checkpoint(run_dir(self.trainer))
             print(f"using checkpoint {found}")
             sub["ckpt_path"] = str(found)
 
@@ -111,10 +99,6 @@ def build_cli(args: list[str], run: bool = True):
                    save_config_kwargs={"overwrite": True}, parser_kwargs={"exit_on_error": False})
 
 
-def run_lightning(argv: list[str]) -> None:
-    build_cli(argv)
-
-
 # --- tools ---------------------------------------------------------------------------------------------
 def experts_main(argv: list[str]) -> int:
     argparse.ArgumentParser(prog="vlga experts", description="List registered experts and their origin.").parse_args(argv)
@@ -127,13 +111,6 @@ def experts_main(argv: list[str]) -> int:
     return 0
 
 
-def _policy_from_checkpoint(path: str):
-    from vlga.checkpoints import latest_checkpoint
-    from vlga.policy import load_planner
-
-    return load_planner(None, path).policy, latest_checkpoint(path)
-
-
 def export_main(argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="vlga export",
                                 description="Export inference weights (EMA when present, without training-only "
@@ -141,10 +118,11 @@ def export_main(argv: list[str]) -> int:
     p.add_argument("--ckpt", required=True, help="a .ckpt file or a run directory (its newest last.ckpt)")
     p.add_argument("--out", required=True, help="output .safetensors path (never overwritten)")
     args = p.parse_args(argv)
-    from vlga.checkpoints import export_safetensors
+    from vlga.checkpoints import export_safetensors, latest_checkpoint
+    from vlga.policy import load_planner
 
-    policy, src = _policy_from_checkpoint(args.ckpt)
-    out = export_safetensors(policy, args.out)
+    src = latest_checkpoint(args.ckpt)
+    out = export_safetensors(load_planner(None, src).policy, args.out)
     print(f"exported {src} -> {out}")
     return 0
 
@@ -159,37 +137,31 @@ def visualize_main(argv: list[str]) -> int:
     args = p.parse_args(argv)
     import torch
 
-    from vlga.checkpoints import latest_checkpoint
+    from vlga.checkpoints import load_weights
     from vlga.viz import visualize_sample
 
     cli = build_cli([a for c in args.config for a in ("--config", c)], run=False)
-    module, dm = cli.model, cli.datamodule
-    if args.ckpt is None:
-        logger = cli.trainer.logger
-        args.ckpt = str(Path(logger.save_dir) / logger.name)
-    ckpt = latest_checkpoint(args.ckpt)
-    state = torch.load(ckpt, map_location="cpu", weights_only=True)
-    module.load_state_dict(state["state_dict"])
-    module.eval()
+    policy, dm = cli.model.policy, cli.datamodule
+    # The same weights `vlga test` and `vlga export` use: EMA, frozen parts reloaded from their own files.
+    load_weights(policy, args.ckpt or run_dir(cli.trainer))
+    policy.eval()
     dm.setup("validate")
     out = Path(args.out)
     written = 0
     for batch in dm.val_dataloader():
+        if written >= args.num:
+            break
         batch = dm.on_after_batch_transfer(batch, 0)
         with torch.no_grad():
-            result = module.policy.plan({**batch, "decode_pointmap": True})
+            result = policy.plan({**batch, "decode_pointmap": True})
         pointmap = result.get("geometry.pointmap_xyz_m")
-        for i in range(batch["images"].shape[0]):
-            if written >= args.num:
-                break
+        for i in range(min(batch["images"].shape[0], args.num - written)):
             sample = {k: v[i].cpu().numpy() if torch.is_tensor(v) else v[i] for k, v in batch.items()}
             sample["images"] = (sample["images"] * 255).round().astype("uint8")
             pm = pointmap[i].float().cpu().numpy() if pointmap is not None else None
             for path in visualize_sample(sample, result["trajectory"][i].float().cpu().numpy(), pm, out / f"{written:03d}"):
                 print(path)
             written += 1
-        if written >= args.num:
-            break
     return 0
 
 

@@ -84,15 +84,14 @@ class VLGAPolicy(nn.Module):
             frozen.append(n)
         return frozen, names[len(frozen):]
 
-    def _run_phase(self, names: list[str], batch: Mapping[str, Any], upstream: dict, prefix: KVPrefix | None,
-                   keep_kv: bool, result: RunResult) -> KVPrefix | None:
-        streams = {n: self.experts[n].embed(batch, upstream) for n in names}
+    def _run_phase(self, names: list[str], batch: Mapping[str, Any], prefix: KVPrefix | None, keep_kv: bool,
+                   result: RunResult) -> KVPrefix | None:
+        """Embed ``names`` (seeing the read-outs of earlier phases in ``result``), run them jointly, read them."""
+        streams = {n: self.experts[n].embed(batch, result.outputs) for n in names}
         out = self.mot(streams, prefix=prefix, keep_kv=keep_kv)
         for n in names:
-            read = self.experts[n].read(out.hidden[n], streams[n], batch)
-            result.outputs[n] = read
+            result.outputs[n] = self.experts[n].read(out.hidden[n], streams[n], batch)
             result.streams[n] = streams[n]
-            upstream[n] = read
         return out.prefix
 
     def run(self, batch: Mapping[str, Any], needed: set[str], split_frozen: bool = True) -> RunResult:
@@ -100,14 +99,13 @@ class VLGAPolicy(nn.Module):
         experts run without autograd as a prefix; without it everything is one joint call."""
         names = self.mot.closure(needed)
         result = RunResult({}, {})
-        upstream: dict[str, dict[str, Tensor]] = {}
         prefix = None
         frozen, rest = self._phases(names) if split_frozen else ([], names)
         if frozen:
             with torch.no_grad():
-                prefix = self._run_phase(frozen, batch, upstream, None, keep_kv=bool(rest), result=result)
+                prefix = self._run_phase(frozen, batch, None, keep_kv=bool(rest), result=result)
         if rest:
-            self._run_phase(rest, batch, upstream, prefix, keep_kv=False, result=result)
+            self._run_phase(rest, batch, prefix, keep_kv=False, result=result)
         return result
 
     def losses(self, batch: Mapping[str, Any], weights: Mapping[str, float]) -> tuple[Tensor, dict[str, Tensor]]:
@@ -132,28 +130,40 @@ class VLGAPolicy(nn.Module):
         return total, parts
 
     # --- planning ---------------------------------------------------------------------------------------
-    def _encode(self, names: list[str], batch: Mapping[str, Any]) -> tuple[dict, KVPrefix | None, RunResult]:
+    def _encode(self, names: list[str], batch: Mapping[str, Any]) -> tuple[KVPrefix | None, RunResult]:
         result = RunResult({}, {})
-        upstream: dict[str, dict[str, Tensor]] = {}
-        prefix = self._run_phase(names, batch, upstream, None, keep_kv=True, result=result) if names else None
-        return upstream, prefix, result
+        prefix = self._run_phase(names, batch, None, keep_kv=True, result=result) if names else None
+        return prefix, result
 
     @torch.no_grad()
-    def plan(self, batch: Mapping[str, Any], cached: bool = True) -> dict[str, Tensor]:
+    def plan(self, batch: Mapping[str, Any], cached: bool = True,
+             ego_status_source: str | None = None) -> dict[str, Tensor]:
         """Run the planner's ``generate``. With ``cached`` every other expert runs once into an immutable K/V
-        prefix and each sampling step runs the planner alone over it; without, each step recomputes them."""
+        prefix and each sampling step runs the planner alone over it; without, each step recomputes them.
+        ``ego_status_source`` ("gt" | "predicted") switches the planner's conditioning for this call only."""
+        planner = self.experts[self.config.planner]
+        if ego_status_source is None:
+            return self._plan(batch, cached)
+        previous = planner.ego_status_source
+        planner.ego_status_source = ego_status_source
+        try:
+            return self._plan(batch, cached)
+        finally:
+            planner.ego_status_source = previous
+
+    def _plan(self, batch: Mapping[str, Any], cached: bool) -> dict[str, Tensor]:
         name = self.config.planner
         planner = self.experts[name]
         others = [n for n in self.mot.closure({name}) if n != name]
-        upstream, prefix, result = self._encode(others, batch)
+        prefix, result = self._encode(others, batch)
 
         def step(overrides: Mapping[str, Any]) -> Mapping[str, Tensor]:
             merged = {**batch, **overrides}
-            up, pre = (upstream, prefix) if cached else self._encode(others, merged)[:2]
-            stream = planner.embed(merged, up)
+            pre, res = (prefix, result) if cached else self._encode(others, merged)
+            stream = planner.embed(merged, res.outputs)
             return planner.read(self.mot({name: stream}, prefix=pre).hidden[name], stream, merged)
 
-        generated = planner.generate(step, batch, upstream)
+        generated = planner.generate(step, batch, result.outputs)
         if generated is None:
             raise ValueError(f"planner '{name}' does not implement generate()")
         return {**{f"{n}.{k}": v for n, o in result.outputs.items() for k, v in o.items()}, **generated}
@@ -190,32 +200,26 @@ class CheckpointPlanner:
         images = batch["images"]
         if images.dtype == torch.uint8:
             batch = {**batch, "images": images.float().div(255.0)}
-        planner = self.policy.experts[self.policy.config.planner]
-        previous = planner.ego_status_source
-        planner.ego_status_source = AGENT_EGO_SOURCES[ego_status_source]
-        try:
-            return self.policy.plan(batch)["trajectory"].float()
-        finally:
-            planner.ego_status_source = previous
+        source = AGENT_EGO_SOURCES[ego_status_source]
+        return self.policy.plan(batch, ego_status_source=source)["trajectory"].float()
 
 
 def load_planner(config_path: str | None, checkpoint: str) -> CheckpointPlanner:
     """A planner from a Lightning ``.ckpt`` (its own policy config; ``config_path`` may be None) or from an
     exported ``.safetensors`` plus the ``configs/model/*.yaml`` it was trained with."""
-    from vlga.checkpoints import CheckpointError, latest_checkpoint, load_weights
+    from vlga.checkpoints import Checkpoint, CheckpointError, load_weights
 
-    path = latest_checkpoint(checkpoint)
+    ckpt = Checkpoint.read(checkpoint)
     if config_path:
         config = load_policy_config(config_path)
-    elif path.suffix == ".ckpt":
+    elif ckpt.path.suffix == ".ckpt":
         from vlga.config import from_dict
 
-        hp = torch.load(path, map_location="cpu", weights_only=True).get("hyper_parameters", {})
-        if "policy" not in hp:
-            raise CheckpointError(f"{path}: no vlga policy hyper-parameters; pass the model config too")
-        config = from_dict(PolicyConfig, hp["policy"], f"{path}:hyper_parameters.policy")
+        if "policy" not in ckpt.hyper_parameters:
+            raise CheckpointError(f"{ckpt.path}: no vlga policy hyper-parameters; pass the model config too")
+        config = from_dict(PolicyConfig, ckpt.hyper_parameters["policy"], f"{ckpt.path}:hyper_parameters.policy")
     else:
-        raise CheckpointError(f"{path}: a .safetensors export needs the model config (planner_config)")
+        raise CheckpointError(f"{ckpt.path}: a .safetensors export needs the model config (planner_config)")
     policy = VLGAPolicy(config)
-    load_weights(policy, path)
+    load_weights(policy, ckpt)
     return CheckpointPlanner(policy)

@@ -119,13 +119,7 @@ class VLGAModule(pl.LightningModule):
 
     def plan(self, batch: dict[str, Any], ego_status_source: str = "gt") -> torch.Tensor:
         """(B, 6, 2) planned waypoints, metres, current LIDAR_TOP frame."""
-        planner = self.policy.experts[self.policy.config.planner]
-        previous = planner.ego_status_source
-        planner.ego_status_source = ego_status_source
-        try:
-            return self.policy.plan(batch)["trajectory"]
-        finally:
-            planner.ego_status_source = previous
+        return self.policy.plan(batch, ego_status_source=ego_status_source)["trajectory"]
 
     def test_step(self, batch: dict[str, Any], batch_idx: int) -> None:
         metrics = self._planning_metrics()
