@@ -46,11 +46,16 @@ def _agent(tmp_path, monkeypatch, traj, route_fr, **cfg):
     (tmp_path / "agent.yaml").write_text("\n".join(lines) + "\n")
     agent = VLGAAgent("localhost", 2000)
     agent.setup(str(tmp_path / "agent.yaml"))
+    set_route(agent, route_fr)
+    return agent, planner
+
+
+def set_route(agent, route_fr):
+    """Give the agent a global plan through (forward, right) metre offsets of the ego pose."""
     points = [_world(f, r) for f, r in [(0.0, 0.0), *route_fr]]
     gps = [({"lat": GEO.to_gnss(*p)[0], "lon": GEO.to_gnss(*p)[1], "z": 0.0}, LANEFOLLOW) for p in points]
     world = [(SimpleNamespace(location=SimpleNamespace(x=p[0], y=p[1], z=0.0)), LANEFOLLOW) for p in points]
     agent.set_global_plan(gps, world)
-    return agent, planner
 
 
 def _input(ego_xy=EGO_XY, speed=5.0):

@@ -3,12 +3,10 @@
 import math
 import shutil
 from pathlib import Path
-from types import SimpleNamespace
 
-import numpy as np
 import pytest
+from test_agent import AHEAD, _input, set_route
 
-from test_agent import AHEAD, GEO, LANEFOLLOW, _input, _world
 from vlga.cli import main
 from vlga.closed_loop import VLGAAgent
 from vlga.closed_loop.control import VehicleControl
@@ -33,10 +31,7 @@ def test_agent_plans_with_trained_checkpoint(tmp_path, checkpoint, source):
                                          f"ego_status_source: {source}\ndtype: bfloat16\n")
     agent = VLGAAgent("localhost", 2000)
     agent.setup(str(tmp_path / "agent.yaml"))
-    points = [_world(f, r) for f, r in [(0.0, 0.0), *AHEAD]]
-    gps = [({"lat": GEO.to_gnss(*p)[0], "lon": GEO.to_gnss(*p)[1], "z": 0.0}, LANEFOLLOW) for p in points]
-    world = [(SimpleNamespace(location=SimpleNamespace(x=p[0], y=p[1], z=0.0)), LANEFOLLOW) for p in points]
-    agent.set_global_plan(gps, world)
+    set_route(agent, AHEAD)
     control = agent.run_step(_input(), 0.0)
     assert isinstance(control, VehicleControl)
     for value in (control.throttle, control.steer, control.brake):
