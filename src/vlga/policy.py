@@ -45,6 +45,10 @@ class RunResult:
     outputs: dict[str, dict[str, Tensor]]
     streams: dict[str, Stream]
 
+    def upstream(self) -> dict[str, dict[str, Tensor]]:
+        """Per expert embedded so far: the features its embed shared, overlaid by its read-out once it ran."""
+        return {n: {**s.shared, **self.outputs.get(n, {})} for n, s in self.streams.items()}
+
 
 class VLGAPolicy(nn.Module):
     def __init__(self, config: PolicyConfig):
@@ -86,12 +90,14 @@ class VLGAPolicy(nn.Module):
 
     def _run_phase(self, names: list[str], batch: Mapping[str, Any], prefix: KVPrefix | None, keep_kv: bool,
                    result: RunResult) -> KVPrefix | None:
-        """Embed ``names`` (seeing the read-outs of earlier phases in ``result``), run them jointly, read them."""
-        streams = {n: self.experts[n].embed(batch, result.outputs) for n in names}
+        """Embed ``names`` in MoT order (each seeing what the experts before it shared and, from earlier phases,
+        read out), run them jointly, read them."""
+        streams = {}
+        for n in names:
+            streams[n] = result.streams[n] = self.experts[n].embed(batch, result.upstream())
         out = self.mot(streams, prefix=prefix, keep_kv=keep_kv)
         for n in names:
             result.outputs[n] = self.experts[n].read(out.hidden[n], streams[n], batch)
-            result.streams[n] = streams[n]
         return out.prefix
 
     def run(self, batch: Mapping[str, Any], needed: set[str], split_frozen: bool = True) -> RunResult:
@@ -160,10 +166,10 @@ class VLGAPolicy(nn.Module):
         def step(overrides: Mapping[str, Any]) -> Mapping[str, Tensor]:
             merged = {**batch, **overrides}
             pre, res = (prefix, result) if cached else self._encode(others, merged)
-            stream = planner.embed(merged, res.outputs)
+            stream = planner.embed(merged, res.upstream())
             return planner.read(self.mot({name: stream}, prefix=pre).hidden[name], stream, merged)
 
-        generated = planner.generate(step, batch, result.outputs)
+        generated = planner.generate(step, batch, result.upstream())
         if generated is None:
             raise ValueError(f"planner '{name}' does not implement generate()")
         return {**{f"{n}.{k}": v for n, o in result.outputs.items() for k, v in o.items()}, **generated}

@@ -48,10 +48,11 @@ def test_forwards_alone_and_is_unaffected_by_a_later_expert(name):
     mot = MoT({name: expert, "observer": observer}, mot_config(expert))
     g = torch.Generator().manual_seed(0)
     batch = expert.example_batch(2, g)
+    upstream = expert.example_upstream(2, g)
     batch["zz_observer"] = torch.randn(2, 3, 8, generator=g)
     expert.eval()
     with torch.no_grad():
-        stream = expert.embed(batch, {})
+        stream = expert.embed(batch, upstream)
         b, n, d = stream.tokens.shape
         assert (b, d) == (2, cfg.hidden_size) and stream.valid.shape == (b, n)
         out = mot({name: stream, "observer": observer.embed(batch, {})}).hidden
@@ -68,10 +69,12 @@ def test_forwards_alone_and_is_unaffected_by_a_later_expert(name):
 def test_gradient_checkpointing_changes_nothing(name):
     expert = build_alone(name)
     mot = MoT({name: expert}, mot_config(expert))
-    batch = expert.example_batch(2, torch.Generator().manual_seed(1))
+    g = torch.Generator().manual_seed(1)
+    batch = expert.example_batch(2, g)
+    upstream = expert.example_upstream(2, g)
     expert.eval()
     with torch.no_grad():
-        stream = expert.embed(batch, {})
+        stream = expert.embed(batch, upstream)
     trainable = [p for n, p in expert.named_parameters() if n.startswith("layers.")]
     plain = mot({name: stream}).hidden[name][stream.valid].square().mean()
     grads = torch.autograd.grad(plain, trainable, allow_unused=True)

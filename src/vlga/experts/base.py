@@ -41,7 +41,8 @@ class Stream:
 
     tokens (B, N, D); valid (B, N) bool, False on padding; position_ids (3, B, N) when the expert owns its
     positions (M-RoPE), else None and the assembler continues 1-D ids after the preceding streams; segment
-    (B, N) block ids for block_causal; extras: expert-private state carried from embed to read/loss.
+    (B, N) block ids for block_causal; extras: expert-private state carried from embed to read/loss; shared:
+    features this expert's embed offers the embeds of later experts (e.g. U's vision levels for P's front end).
     """
 
     tokens: Tensor
@@ -49,6 +50,7 @@ class Stream:
     position_ids: Tensor | None = None
     segment: Tensor | None = None
     extras: dict[str, Any] = field(default_factory=dict)
+    shared: dict[str, Tensor] = field(default_factory=dict)
 
 
 StepFn = Callable[[Mapping[str, Any]], Mapping[str, Tensor]]
@@ -86,8 +88,9 @@ class Expert(nn.Module, ABC):
     # --- inputs and outputs -------------------------------------------------------------------------
     @abstractmethod
     def embed(self, batch: Mapping[str, Any], upstream: Mapping[str, Mapping[str, Tensor]]) -> Stream:
-        """Turn this expert's inputs in ``batch`` into tokens. ``upstream`` holds the read-outs of experts
-        that ran in an earlier phase (e.g. the perception expert's ego-status prediction)."""
+        """Turn this expert's inputs in ``batch`` into tokens. ``upstream[name]``, for each expert embedded
+        before this one, holds the features its embed shared (:attr:`Stream.shared`) and, once it has run in an
+        earlier phase, its read-out (e.g. the perception expert's ego-status prediction)."""
 
     @abstractmethod
     def read(self, hidden: Tensor, stream: Stream, batch: Mapping[str, Any]) -> dict[str, Tensor]:
@@ -117,6 +120,10 @@ class Expert(nn.Module, ABC):
     def example_batch(self, batch_size: int, generator: torch.Generator) -> dict[str, Any]:
         """Minimal valid inputs for :meth:`embed`; used by the contract tests and by plugin authors."""
         raise NotImplementedError(f"{type(self).__name__} provides no example_batch")
+
+    def example_upstream(self, batch_size: int, generator: torch.Generator) -> dict[str, dict[str, Tensor]]:
+        """The ``upstream`` that :meth:`example_batch` needs, for experts that embed earlier experts' features."""
+        return {}
 
     # --- facts derived from the config --------------------------------------------------------------
     @property

@@ -107,6 +107,8 @@ class UnderstandingExpert(Expert):
         """images (B, V, 3, H, W) in [0, 1], command (B,), ego_past_traj (B, 4, 2) -> Stream of N tokens.
 
         extras: input_ids (B, N), visual_mask (B, N), deepstack [(B, N, D)] (zero off the image tokens).
+        shared: vision_levels (B, V, levels, gh*gw, C) (the tower's raw levels, batch view order, merge-block
+        token order) and vision_grid (3,) = (gh, gw, merge) patches.
         """
         images = batch["images"]
         if images.ndim != 5 or images.shape[1] != self.config.num_views:
@@ -115,7 +117,7 @@ class UnderstandingExpert(Expert):
         b, device = images.shape[0], images.device
         ordered = images[:, list(self.config.view_order)]
         patches, grid = patchify(ordered, self.config.vision)
-        vision, deepstack = self.visual(patches, grid)
+        vision, deepstack, raw = self.visual(patches, grid)
         per_view = vision.shape[1]
         merge = self.config.vision.spatial_merge_size
         merged_grid = (grid[0] // merge, grid[1] // merge)
@@ -141,8 +143,13 @@ class UnderstandingExpert(Expert):
         tokens = tokens.masked_scatter(mask, self._per_sample(vision, b).to(tokens.dtype))
         stacked = [torch.zeros_like(tokens).masked_scatter(mask, self._per_sample(f, b).to(tokens.dtype))
                    for f in deepstack]
+        # Shared in batch view order: later experts (P's sparse front end) need not know the prompt's order.
+        batch_order = [list(self.config.view_order).index(v) for v in range(self.config.num_views)]
+        levels = rearrange(torch.stack(raw, dim=1), "(b v) l n c -> b v l n c", b=b)[:, batch_order]
+        shared = {"vision_levels": levels,
+                  "vision_grid": torch.tensor([*grid, self.config.vision.spatial_merge_size], device=device)}
         return Stream(tokens, valid, positions,
-                      extras={"input_ids": ids, "visual_mask": visual, "deepstack": stacked})
+                      extras={"input_ids": ids, "visual_mask": visual, "deepstack": stacked}, shared=shared)
 
     @staticmethod
     def _per_sample(features: Tensor, batch: int) -> Tensor:

@@ -32,7 +32,7 @@ def test_six_views_at_544x960_give_510_vision_tokens_each(name):
     expert = build_on_meta(name)
     with torch.device("meta"):
         patches, grid = patchify(torch.empty(1, 6, 3, 544, 960), expert.config.vision)
-        tokens, deepstack = expert.visual(patches, grid)
+        tokens, deepstack, _ = expert.visual(patches, grid)
     assert grid == (34, 60)
     assert tokens.shape == (6, 510, expert.config.hidden_size)
     assert [d.shape for d in deepstack] == [tokens.shape] * 3

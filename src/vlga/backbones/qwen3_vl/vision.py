@@ -102,19 +102,22 @@ class Qwen3VLVisionTower(nn.Module):
         self.deepstack_merger_list = nn.ModuleList(
             PatchMerger(config, postshuffle=True) for _ in config.deepstack_visual_indexes)
 
-    def forward(self, patches: Tensor, grid: tuple[int, int]) -> tuple[Tensor, list[Tensor]]:
+    def forward(self, patches: Tensor, grid: tuple[int, int]) -> tuple[Tensor, list[Tensor], list[Tensor]]:
         """patches (I, gh*gw, C*T*p*p) from :func:`patchify` -> tokens (I, n, D), DeepStack [(I, n, D)] with
-        n = gh*gw / merge² merged tokens per image in row-major order."""
+        n = gh*gw / merge² merged tokens per image in row-major order, and the raw levels [(I, gh*gw, C)]: the
+        block outputs before merging at each DeepStack index and after the last block (merge-block order), the
+        features UniDriveVLA's perception front end reads."""
         x = self.patch_embed(patches)
         x = x + self._positions(grid).to(x.dtype)
         cos, sin = self._rotary(grid, x.device)
-        deepstack = []
+        deepstack, raw = [], []
         for index, block in enumerate(self.blocks):
             x = block(x, cos, sin)
             if index in self.config.deepstack_visual_indexes:
                 merger = self.deepstack_merger_list[self.config.deepstack_visual_indexes.index(index)]
                 deepstack.append(merger(x))
-        return self.merger(x), deepstack
+                raw.append(x)
+        return self.merger(x), deepstack, raw + [x]
 
     def _positions(self, grid: tuple[int, int]) -> Tensor:
         """The square learned table resampled bilinearly (corners aligned) to the patch grid, (gh*gw, C)."""
