@@ -100,6 +100,29 @@ def load_weights(policy: nn.Module, source: str | Path | Checkpoint, strict: boo
     policy.load_state_dict(state, strict=False)
 
 
+def load_module_file(module: nn.Module, path: str | Path, label: str) -> None:
+    """A safetensors file into ``module``, strictly: a missing, unexpected or mis-shaped tensor fails with one
+    line naming the file, ``label`` (the config key that named it) and the tensor, before anything changes."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{label} {path}: no such file")
+    try:
+        state = load_file(str(path))
+    except Exception as exc:  # noqa: BLE001 - any read failure becomes one line naming the file
+        raise CheckpointError(f"{label} {path}: cannot read safetensors ({type(exc).__name__}: {exc})"
+                              .splitlines()[0]) from exc
+    own = module.state_dict()
+    missing, unexpected = [k for k in own if k not in state], [k for k in state if k not in own]
+    if missing or unexpected:
+        what = f"missing '{missing[0]}'" if missing else f"unexpected '{unexpected[0]}'"
+        raise CheckpointError(f"{label} {path}: {what} ({len(missing)} missing, {len(unexpected)} unexpected)")
+    bad = [k for k in own if own[k].shape != state[k].shape]
+    if bad:
+        raise CheckpointError(f"{label} {path}: '{bad[0]}' has shape {tuple(state[bad[0]].shape)}, expected "
+                              f"{tuple(own[bad[0]].shape)}")
+    module.load_state_dict(state)
+
+
 def _training_only_prefixes(policy: nn.Module) -> tuple[str, ...]:
     return tuple(f"mot.experts.{n}.{part}." for n, e in policy.mot.experts.items() for part in e.training_only_parts)
 

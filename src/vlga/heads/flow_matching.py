@@ -32,12 +32,16 @@ def masked_mse(pred: Tensor, target: Tensor, mask: Tensor) -> Tensor:
 
 
 def euler_sample(velocity: Callable[[Tensor, Tensor], Tensor], x_noise: Tensor, num_steps: int) -> Tensor:
-    """Integrate dx/dt = velocity(x, t (B,)) from t = 1 to 0: num_steps of x ← x + Δt·v, Δt = −1/num_steps."""
+    """Integrate dx/dt = velocity(x, t (B,)) from t = 1 to 0: num_steps of x ← x + Δt·v, Δt = −1/num_steps.
+
+    t advances by Δt in x's dtype each step, as UniDriveVLA's (pi0's) sampler does, so a float32 plan evaluates
+    the field at the very times theirs does (the time embedding's 4 ms period makes it that sensitive)."""
     if num_steps < 1:
         raise ValueError(f"num_sample_steps must be >= 1, got {num_steps}")
     dt = -1.0 / num_steps
     x = x_noise
-    for i in range(num_steps):
-        t = torch.full((x.shape[0],), 1.0 + i * dt, dtype=x.dtype, device=x.device)
+    t = torch.ones(x.shape[0], dtype=x.dtype, device=x.device)
+    for _ in range(num_steps):
         x = x + dt * velocity(x, t)
+        t = t + dt
     return x

@@ -1,0 +1,178 @@
+"""Action expert A as UniDriveVLA builds it (the paper's A, inherited and unfrozen in the joint stage).
+
+Tokens [history], status, 6 actions (``QwenVL3APlanningHead.embed_suffix``): the status token embeds the
+one-hot command and the 6-d ego status (GT, or P's prediction in the without-ego-status protocol); each action
+token fuses its noisy normalised delta with the flow time by concat + MLP. Visibility inside the stream follows
+UniDriveVLA's inference mask: the history token sees itself, the others see the whole stream (block-causal
+segments 0 | 1 1 …). Targets are per-step deltas normalised with fixed statistics (nuScenes: μ = [0.0233, 2.2707],
+σ = [0.3427, 1.8668] m); the loss is Min-SNR(γ = 5)-weighted flow matching + 0.5 × waypoint MSE.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from vlga.backbones.unidrivevla.ego_status import STATUS_DIMS, ego_status_from_batch
+from vlga.checkpoints import load_module_file
+from vlga.conventions.horizon import NUM_COMMANDS, NUM_FUTURE_STEPS, NUM_PAST_STEPS
+from vlga.experts.action import EGO_STATUS_SOURCES, T, X_T, require
+from vlga.experts.base import Expert, ExpertConfig, StepFn, Stream
+from vlga.heads.flow_matching import euler_sample, interpolate, sample_time
+from vlga.heads.min_snr_flow import min_snr_flow_loss
+from vlga.heads.unidrivevla_conditioning import ActionTokens
+from vlga.heads.waypoints import waypoints_to_deltas
+
+
+@dataclass
+class UniDriveVLAActionConfig(ExpertConfig):
+    """history_token: a token for the past waypoints (nuScenes model; its Bench2Drive model has none).
+    command_key / num_commands: the batch key of the navigation command and its classes (3; Bench2Drive: 6,
+    ``command_b2d``). delta_mean / delta_std: fixed normalisation of the per-step deltas, metres (Bench2Drive:
+    [-0.0222, 2.0249] / [0.6720, 1.8586]). min_snr_gamma, waypoint_loss_weight, waypoint_grad_window: the loss.
+    ego_status_source: "gt" (from the batch, vlga.backbones.unidrivevla.ego_status) or "predicted" (the
+    ``perception_source`` expert's ``ego_status`` read-out). checkpoint: this expert's weights (vlga layout, from
+    ``vlga convert-unidrivevla``), loaded strictly at build time; they train in the joint stage."""
+
+    sees: list[str] = field(default_factory=lambda: ["understanding", "perception", "geometry"])
+    pattern: str = "block_causal"
+    num_future_steps: int = NUM_FUTURE_STEPS
+    num_past_steps: int = NUM_PAST_STEPS
+    history_token: bool = True
+    command_key: str = "command"
+    num_commands: int = NUM_COMMANDS
+    status_dims: int = STATUS_DIMS
+    delta_mean: list[float] = field(default_factory=lambda: [0.0233, 2.2707])
+    delta_std: list[float] = field(default_factory=lambda: [0.3427, 1.8668])
+    num_sample_steps: int = 10
+    time_beta_alpha: float = 1.5
+    time_beta_beta: float = 1.0
+    t_min: float = 0.001
+    time_min_period: float = 4e-3
+    time_max_period: float = 4.0
+    min_snr_gamma: float = 5.0
+    waypoint_loss_weight: float = 0.5
+    waypoint_grad_window: int = 3
+    ego_status_source: str = "gt"
+    perception_source: str = "perception"
+    checkpoint: str | None = None
+
+
+class UniDriveVLAActionExpert(Expert):
+    Config = UniDriveVLAActionConfig
+    loss_names = ("flow",)
+
+    def __init__(self, config: UniDriveVLAActionConfig):
+        if config.pattern != "block_causal":
+            raise ValueError("action: UniDriveVLA's action stream is block_causal (history | status + actions)")
+        super().__init__(config)
+        self.ego_status_source = config.ego_status_source
+        self._check_source(self.ego_status_source)
+        history = 2 * config.num_past_steps if config.history_token else None
+        self.tokens = ActionTokens(config.hidden_size, config.num_commands + config.status_dims, history,
+                                   config.time_min_period, config.time_max_period)
+        self.action_out_proj = nn.Linear(config.hidden_size, 2)
+        # UniDriveVLA adds 1e-6 to σ wherever it (de)normalises.
+        self.register_buffer("delta_mean", torch.tensor(config.delta_mean), persistent=False)
+        self.register_buffer("delta_std", torch.tensor(config.delta_std) + 1e-6, persistent=False)
+        if config.checkpoint:
+            load_module_file(self, config.checkpoint, "action.checkpoint")
+
+    def external_parts(self) -> tuple[str, ...]:
+        return ("",) if self.config.checkpoint else ()
+
+    @staticmethod
+    def _check_source(source: str) -> None:
+        if source not in EGO_STATUS_SOURCES:
+            raise ValueError(f"ego_status_source '{source}' is not one of {', '.join(EGO_STATUS_SOURCES)}")
+
+    def normalise(self, deltas_m: Tensor) -> Tensor:
+        return (deltas_m - self.delta_mean) / self.delta_std
+
+    def to_waypoints(self, x_norm: Tensor) -> Tensor:
+        """Normalised deltas (B, S, 2) -> waypoints (B, S, 2) m, LIDAR_TOP, from the origin."""
+        return (x_norm * self.delta_std + self.delta_mean).cumsum(dim=1)
+
+    def status(self, batch: Mapping[str, Any], upstream: Mapping[str, Mapping[str, Tensor]]) -> Tensor:
+        """(B, num_commands + status_dims): one-hot command ⊕ ego status (GT or P's prediction)."""
+        self._check_source(self.ego_status_source)
+        c = self.config
+        require(batch, (c.command_key,), "the status token")
+        if self.ego_status_source == "gt":
+            ego = ego_status_from_batch(batch)
+        else:
+            pred = upstream.get(c.perception_source, {})
+            if "ego_status" not in pred:
+                raise KeyError(f"action: ego_status_source 'predicted' needs upstream['{c.perception_source}']"
+                               "['ego_status']")
+            ego = pred["ego_status"].float()
+        command = F.one_hot(batch[c.command_key].long(), c.num_commands).to(ego.dtype)
+        return torch.cat([command, ego], dim=-1)
+
+    def embed(self, batch: Mapping[str, Any], upstream: Mapping[str, Mapping[str, Tensor]]) -> Stream:
+        """Inference (batch has action_x_t / action_t) embeds them; training samples ε, t and keeps ε, a, x_t, t."""
+        c, extras = self.config, {}
+        if X_T in batch:
+            x_t, t = batch[X_T], batch[T]
+        else:
+            require(batch, ("ego_fut_traj",), "training (a batch without action_x_t)")
+            actions = self.normalise(waypoints_to_deltas(batch["ego_fut_traj"].float()))
+            noise = torch.randn_like(actions)
+            t = sample_time(actions.shape[0], c.time_beta_alpha, c.time_beta_beta, c.t_min, actions.device)
+            x_t = interpolate(actions, noise, t)
+            extras = {"noise": noise, "actions": actions, "x_t": x_t, "t": t}
+        history = None
+        if c.history_token:
+            require(batch, ("ego_past_traj",), "the history token")
+            history = batch["ego_past_traj"].float().flatten(1)
+        tokens = self.tokens(x_t.float(), t.float(), self.status(batch, upstream), history)
+        b, n = tokens.shape[:2]
+        segment = torch.ones(b, n, dtype=torch.long, device=tokens.device)
+        segment[:, 0] = 0 if c.history_token else 1
+        valid = torch.ones(b, n, dtype=torch.bool, device=tokens.device)
+        return Stream(tokens, valid, segment=segment, extras=extras)
+
+    def read(self, hidden: Tensor, stream: Stream, batch: Mapping[str, Any]) -> dict[str, Tensor]:
+        """hidden (B, S_cond + S, D) -> velocity (B, S, 2): dx_t/dt in normalised delta units."""
+        return {"velocity": self.action_out_proj(hidden[:, -self.config.num_future_steps:])}
+
+    def loss(self, outputs: Mapping[str, Tensor], stream: Stream, batch: Mapping[str, Any]) -> dict[str, Tensor]:
+        if "noise" not in stream.extras:
+            raise ValueError("action: the flow loss needs a training embed (batch without action_x_t)")
+        require(batch, ("ego_fut_mask",), "the flow loss")
+        e, c = stream.extras, self.config
+        return {"flow": min_snr_flow_loss(outputs["velocity"], e["x_t"], e["t"], e["noise"], e["actions"],
+                                          batch["ego_fut_mask"].bool(), self.delta_mean, self.delta_std,
+                                          c.min_snr_gamma, c.waypoint_loss_weight, c.waypoint_grad_window)}
+
+    def generate(self, step: StepFn, batch: Mapping[str, Any], upstream: Mapping[str, Mapping[str, Tensor]],
+                 ) -> dict[str, Tensor]:
+        """Euler-integrate from ε (batch["action_noise"] if given, else N(0, I)) at t = 1 to t = 0 ->
+        trajectory (B, S, 2) m, LIDAR_TOP, at 0.5 s steps."""
+        noise = batch.get("action_noise")
+        if noise is None:
+            b = batch[self.config.command_key].shape[0]
+            noise = torch.randn(b, self.config.num_future_steps, 2, device=self.delta_mean.device)
+        x_0 = euler_sample(lambda x, t: step({X_T: x, T: t})["velocity"], noise, self.config.num_sample_steps)
+        return {"trajectory": self.to_waypoints(x_0)}
+
+    def example_batch(self, batch_size: int, generator: torch.Generator) -> dict[str, Any]:
+        """Straight-ahead driving at about 5 m/s with the last future step missing."""
+        b, s, c = batch_size, self.config.num_future_steps, self.config
+        times_s = 0.5 * torch.arange(1, s + 1, dtype=torch.float32)
+        fut = torch.stack([0.1 * torch.randn(b, s, generator=generator), 5.0 * times_s.expand(b, s)], dim=-1)
+        past_s = -0.5 * torch.arange(c.num_past_steps, 0, -1, dtype=torch.float32)
+        past = torch.stack([torch.zeros(b, past_s.numel()), 5.0 * past_s.expand(b, -1)], dim=-1)
+        fut_mask = torch.ones(b, s, dtype=torch.bool)
+        fut_mask[:, -1] = False
+        return {
+            "ego_fut_traj": fut, "ego_fut_mask": fut_mask, "ego_past_traj": past,
+            "ego_accel": 0.1 * torch.randn(b, 2, generator=generator),
+            "ego_yaw_rate": 0.01 * torch.randn(b, generator=generator),
+            c.command_key: torch.randint(0, c.num_commands, (b,), generator=generator),
+        }
