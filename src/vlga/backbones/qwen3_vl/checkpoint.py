@@ -97,7 +97,7 @@ def _module_key(key: str) -> str | None:
     return None
 
 
-def _checkpoint_key(name: str) -> str:
+def checkpoint_key(name: str) -> str:
     """Inverse of :func:`_module_key`; the decoder's empty prefix is tried last."""
     old, new = next(p for p in sorted(_PREFIXES, key=lambda p: -len(p[1])) if name.startswith(p[1]))
     return old + name[len(new):]
@@ -123,7 +123,7 @@ def load_weights(module: nn.Module, directory: str | Path, strict: bool = True,
     misshaped = [(v[0], v[1], expected[n]) for n, v in found.items() if n in expected and v[1] != expected[n]]
     problems = []
     if missing:
-        problems.append(f"{len(missing)} missing (first: '{_checkpoint_key(missing[0])}')")
+        problems.append(f"{len(missing)} missing (first: '{checkpoint_key(missing[0])}')")
     if misshaped:
         key, got, want = misshaped[0]
         problems.append(f"{len(misshaped)} mis-shaped (first: '{key}' is {list(got)}, the model expects "
