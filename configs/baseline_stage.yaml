@@ -1,6 +1,7 @@
-# Baseline stage, for users without a UniDriveVLA checkpoint: train the perception and action experts
-# (perception losses + flow matching) over the frozen VLM, with no geometry stream — the paper's
-# "Baseline (no geometry stream)" row, and the starting point whose P and A the geometry stage inherits.
+# Baseline stage, for users without a UniDriveVLA checkpoint: train the perception expert (its sparse front
+# end and MoT layers) and the action expert (perception losses + flow matching) over the frozen VLM, with no
+# geometry stream — the paper's "Baseline (no geometry stream)" row, and the starting point whose P and A
+# the geometry stage inherits (--config configs/from_baseline.yaml).
 # Defaults: the tiny model on the embedded synthetic data.
 seed_everything: 0
 model:
@@ -28,10 +29,18 @@ trainer:
   callbacks:
     - class_path: vlga.training.StageFreezing
       init_args:
-        # The map head is left out: neither nuScenes targets nor the demo carry map polylines, and a trainable
-        # head without a loss stalls DDP. With map labels, add "perception.map_head.*" and perception.map: 1.0.
-        trainable: ["perception.layers.*", "perception.norm.*", "perception.queries", "perception.detection_head.*",
-                    "perception.occupancy_head.*", "perception.ego_status_head.*", "action.*"]
+        trainable: ["perception.*", "action.*"]
+        # Left frozen: parts no loss reaches on this data. The demo (like nuScenes' targets here) carries no
+        # map polylines, motion labels or box-quality targets, so the map class heads, the last layer's map
+        # branch, the motion heads and the quality heads get no gradient; the ego box's key points fall
+        # outside every camera, so the ego aggregation samples nothing. A trainable parameter without a
+        # gradient stalls DDP. With map labels, drop the map entries and add perception.map: 1.0.
+        frozen: ["perception.front_end.decoder.layers.*.map_refine.cls_layers.*",
+                 "perception.front_end.decoder.layers.1.map_aggregation.*",
+                 "perception.front_end.decoder.layers.1.map_refine.*",
+                 "perception.front_end.decoder.layers.*.det_refine.quality_layers.*",
+                 "perception.front_end.decoder.layers.*.ego_aggregation.*",
+                 "perception.front_end.decoder.motion_refine.*", "perception.front_end.motion_down.*"]
     - class_path: vlga.training.EMA
       init_args: {momentum: 2.0e-4, warmup_steps: 2000}
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint

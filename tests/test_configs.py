@@ -19,7 +19,7 @@ OVERLAYS = sorted(str(p.relative_to(CONFIGS)) for d in ("nuscenes", "bench2drive
 
 def test_every_yaml_is_covered():
     covered = set(STAGES) | {f"model/{m}" for m in MODELS} | set(OVERLAYS)
-    covered |= {"model/qwen3_vl_tiny.yaml", "model/qwen3_vl_2b.yaml", "model/qwen3_vl_8b.yaml",
+    covered |= {"model/qwen3_vl_tiny.yaml", "model/qwen3_vl_2b.yaml", "model/qwen3_vl_8b.yaml", "from_baseline.yaml",
                 "model/dvgt2_full.yaml", "data/demo.yaml", "data/nuscenes.yaml", "data/bench2drive.yaml"}
     every = {str(p.relative_to(CONFIGS)) for p in CONFIGS.rglob("*.yaml")}
     assert every <= covered, f"configs without a validating test: {sorted(every - covered)}"

@@ -2,7 +2,7 @@
 # batch 128 = 8 GPUs x 1 x 16 accumulation, bf16-mixed, DDP, EMA 2e-4 / 2000.
 # Use: vlga fit --config configs/geometry_stage.yaml --config configs/bench2drive/geometry_base.yaml
 model:
-  policy: ../model/vlga_base.yaml
+  policy: ../model/vlga_base_b2d.yaml
   optimizer: {lr: 1.0e-4, weight_decay: 1.0e-7, warmup_steps: 500}
 data: ../data/bench2drive.yaml
 trainer:

@@ -1,5 +1,7 @@
 # Tiny VLGA for CPU demos and tests: every expert 2 layers, 4 query / 2 KV heads of 16. U is a random tiny
-# Qwen3-VL (equal to QWEN3_VL_PRESETS["tiny"]) with the generated demo tokenizer; G reads the tiny DVGT-2.
+# Qwen3-VL (equal to QWEN3_VL_PRESETS["tiny"]) with the generated demo tokenizer; P and A are UniDriveVLA's
+# (sparse front end over U's raw vision levels, one decoder layer before and one after the MoT); G reads the
+# tiny DVGT-2.
 # Maps 1:1 onto vlga.policy.PolicyConfig.
 mot:
   rope_theta: 5.0e+06
@@ -23,15 +25,19 @@ experts:
       vision: {depth: 2, hidden_size: 32, intermediate_size: 64, num_heads: 2, out_hidden_size: 64,
                num_position_embeddings: 64, deepstack_visual_indexes: [0]}
   perception:
-    type: perception
+    type: unidrivevla_perception
     config: {hidden_size: 32, intermediate_size: 64, num_layers: 2, num_heads: 4, num_kv_heads: 2, head_dim: 16,
-             sees: [understanding]}
+             sees: [understanding],
+             # U's vision tower is 32 wide with one DeepStack index: two raw levels. 5-point map polylines (20
+             # in UniDriveVLA) keep the map branch's 5 × 5 heights × 3 key points cheap on a CPU.
+             front_end: {embed_dims: 32, num_groups: 4, vision_dim: 32, num_levels: 2, num_det: 16, num_map: 8,
+                         num_occ: 16, map_points: 5, num_layers: 2, num_stage1_layers: 1}}
   geometry:
     type: geometry
     config: {hidden_size: 64, intermediate_size: 128, num_layers: 2, num_heads: 4, num_kv_heads: 2, head_dim: 16,
              sees: [understanding, perception], backbone_preset: tiny, unshuffle: 2,
              decoder: {num_layers: 2, num_heads: 4, ffn_ratio: 4, head_hidden_size: 64}}
   action:
-    type: action
+    type: unidrivevla_action
     config: {hidden_size: 32, intermediate_size: 64, num_layers: 2, num_heads: 4, num_kv_heads: 2, head_dim: 16,
              sees: [understanding, perception, geometry], num_sample_steps: 10}

@@ -1,6 +1,8 @@
-# VLGA-Base (paper Sec. 4.1, App. A): Qwen3-VL-2B as U; P and A as UniDriveVLA at 2B (1024 wide, FFN 2048);
-# G, its projector and the pointmap decoder sized to d_VLM = 2048; DVGT-2 (full) as the geometry backbone.
-# Weights are read from checkpoints/ in the layout README's "Using the real pretrained backbones" describes.
+# VLGA-Base (paper Sec. 4.1, App. A): U, P and A as UniDriveVLA-Base (nuScenes): its driving-tuned Qwen3-VL-2B,
+# its perception expert (sparse front end + 1024-wide MoT layers, FFN 2048) and its action expert; G, its
+# projector and the pointmap decoder sized to d_VLM = 2048; DVGT-2 (full) as the geometry backbone. U, P and A
+# are read from `vlga convert-unidrivevla`'s output (checkpoints/unidrivevla_base/), DVGT-2 from checkpoints/,
+# as README's "Using the real pretrained backbones" describes.
 # Maps 1:1 onto vlga.policy.PolicyConfig. FlexAttention is the GPU backend; use sdpa on CPU.
 mot:
   rope_theta: 5000000.0
@@ -11,7 +13,7 @@ experts:
   understanding:
     type: understanding
     config:
-      vocab_size: 151936
+      vocab_size: 151675  # Qwen3-VL's 151669 tokens + UniDriveVLA's 6 view tokens
       num_kv_heads: 8
       head_dim: 128
       rms_norm_eps: 1.0e-06
@@ -36,10 +38,10 @@ experts:
         intermediate_size: 4096
         out_hidden_size: 2048
         deepstack_visual_indexes: [5, 11, 17]
-      checkpoint: checkpoints/Qwen3-VL-2B-Instruct
+      checkpoint: checkpoints/unidrivevla_base/understanding
       gradient_checkpointing: true
   perception:
-    type: perception
+    type: unidrivevla_perception
     config:
       hidden_size: 1024
       intermediate_size: 2048
@@ -48,12 +50,20 @@ experts:
       num_kv_heads: 8
       head_dim: 128
       sees: [understanding]
-      num_agent_queries: 900
-      num_map_queries: 100
-      num_occupancy_queries: 625
-      num_ego_queries: 1
-      checkpoint: checkpoints/unidrivevla_base_perception.safetensors
-      checkpoint_format: vlga
+      occupancy_head: false
+      front_end:
+        embed_dims: 256
+        num_groups: 8
+        vision_dim: 1024
+        num_levels: 4
+        num_det: 900
+        num_map: 100
+        num_occ: 625
+        map_points: 20
+        box_encoder_dims: [128, 32, 32, 64]
+        num_layers: 6
+        num_stage1_layers: 3
+      checkpoint: checkpoints/unidrivevla_base/perception.safetensors
       gradient_checkpointing: true
   geometry:
     type: geometry
@@ -72,7 +82,7 @@ experts:
       supervision_stride: 1
       gradient_checkpointing: true
   action:
-    type: action
+    type: unidrivevla_action
     config:
       hidden_size: 1024
       intermediate_size: 2048
@@ -82,4 +92,5 @@ experts:
       head_dim: 128
       sees: [understanding, perception, geometry]
       num_sample_steps: 10
+      checkpoint: checkpoints/unidrivevla_base/action.safetensors
       gradient_checkpointing: true

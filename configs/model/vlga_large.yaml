@@ -1,5 +1,7 @@
-# VLGA-Large: Qwen3-VL-8B as U (36 layers, 4096 wide, 32 q / 8 kv heads x 128); P and A 4096 wide, FFN 2048;
-# G sized to d_VLM = 4096. Same checkpoint layout as vlga_base.yaml. Maps 1:1 onto vlga.policy.PolicyConfig.
+# VLGA-Large: U, P and A as UniDriveVLA-Large (nuScenes): its Qwen3-VL-8B (36 layers, 4096 wide, 32 q / 8 kv
+# heads x 128), P and A 4096 wide, FFN 2048, P's front end over the 1152-wide vision tower; G sized to
+# d_VLM = 4096. U, P and A from `vlga convert-unidrivevla ... --out checkpoints/unidrivevla_large`.
+# Maps 1:1 onto vlga.policy.PolicyConfig.
 mot:
   rope_theta: 5000000.0
   mrope_section: [24, 20, 20]
@@ -9,7 +11,7 @@ experts:
   understanding:
     type: understanding
     config:
-      vocab_size: 151936
+      vocab_size: 151675  # Qwen3-VL's 151669 tokens + UniDriveVLA's 6 view tokens
       num_kv_heads: 8
       head_dim: 128
       rms_norm_eps: 1.0e-06
@@ -34,10 +36,10 @@ experts:
         intermediate_size: 4304
         out_hidden_size: 4096
         deepstack_visual_indexes: [8, 16, 24]
-      checkpoint: checkpoints/Qwen3-VL-8B-Instruct
+      checkpoint: checkpoints/unidrivevla_large/understanding
       gradient_checkpointing: true
   perception:
-    type: perception
+    type: unidrivevla_perception
     config:
       hidden_size: 4096
       intermediate_size: 2048
@@ -46,12 +48,20 @@ experts:
       num_kv_heads: 8
       head_dim: 128
       sees: [understanding]
-      num_agent_queries: 900
-      num_map_queries: 100
-      num_occupancy_queries: 625
-      num_ego_queries: 1
-      checkpoint: checkpoints/unidrivevla_large_perception.safetensors
-      checkpoint_format: vlga
+      occupancy_head: false
+      front_end:
+        embed_dims: 256
+        num_groups: 8
+        vision_dim: 1152
+        num_levels: 4
+        num_det: 900
+        num_map: 100
+        num_occ: 625
+        map_points: 20
+        box_encoder_dims: [128, 32, 32, 64]
+        num_layers: 6
+        num_stage1_layers: 3
+      checkpoint: checkpoints/unidrivevla_large/perception.safetensors
       gradient_checkpointing: true
   geometry:
     type: geometry
@@ -70,7 +80,7 @@ experts:
       supervision_stride: 1
       gradient_checkpointing: true
   action:
-    type: action
+    type: unidrivevla_action
     config:
       hidden_size: 4096
       intermediate_size: 2048
@@ -80,4 +90,5 @@ experts:
       head_dim: 128
       sees: [understanding, perception, geometry]
       num_sample_steps: 10
+      checkpoint: checkpoints/unidrivevla_large/action.safetensors
       gradient_checkpointing: true

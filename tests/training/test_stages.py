@@ -13,10 +13,10 @@ from vlga.training.callbacks import StageFreezing
 STAGES = {"geometry_stage": {}, "joint_stage": {"--model.init_from": "null"}, "baseline_stage": {}}
 
 
-def trainable_patterns(stage: str) -> list[str]:
+def freezing_patterns(stage: str) -> tuple[list[str], list[str]]:
     cfg = yaml.safe_load(open(f"configs/{stage}.yaml"))
     (cb,) = [c for c in cfg["trainer"]["callbacks"] if c["class_path"].endswith("StageFreezing")]
-    return cb["init_args"]["trainable"]
+    return cb["init_args"]["trainable"], cb["init_args"].get("frozen", [])
 
 
 @pytest.mark.parametrize("stage", sorted(STAGES))
@@ -28,9 +28,10 @@ def test_stage_trains_exactly_what_its_yaml_says(workdir, stage):
     before = {n: p.detach().clone() for n, p in module.policy.experts.named_parameters()}
     cli.trainer.fit(module, cli.datamodule)
 
-    patterns = trainable_patterns(stage)
+    patterns, frozen = freezing_patterns(stage)
     fixed = tuple(f"{n}.{part}." for n, e in module.policy.experts.items() for part in e.frozen_parts)
-    should_train = {n for n in before if any(fnmatch.fnmatchcase(n, p) for p in patterns) and not n.startswith(fixed)}
+    should_train = {n for n in before if any(fnmatch.fnmatchcase(n, p) for p in patterns)
+                    and not any(fnmatch.fnmatchcase(n, p) for p in frozen) and not n.startswith(fixed)}
     after = dict(module.policy.experts.named_parameters())
     for name, old in before.items():
         if name not in should_train:

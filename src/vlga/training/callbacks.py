@@ -20,24 +20,28 @@ def _always_frozen(pl_module: pl.LightningModule) -> tuple[str, ...]:
 
 
 class StageFreezing(Callback):
-    """Train exactly the parameters matching ``trainable`` (fnmatch over ``<expert>.<path>`` names); freeze
-    the rest. Experts' declared ``frozen_parts`` (pretrained feature sources) never train."""
+    """Train exactly the parameters matching ``trainable`` and none of ``frozen`` (fnmatch over
+    ``<expert>.<path>`` names); freeze the rest. Experts' declared ``frozen_parts`` (pretrained feature
+    sources) never train."""
 
-    def __init__(self, trainable: list[str]):
+    def __init__(self, trainable: list[str], frozen: list[str] | None = None):
         self.trainable = list(trainable)
+        self.frozen = list(frozen or [])
 
     def apply(self, pl_module: pl.LightningModule) -> None:
         fixed = _always_frozen(pl_module)
-        hits = dict.fromkeys(self.trainable, 0)
+        hits = dict.fromkeys(self.trainable + self.frozen, 0)
         for name, p in expert_parameters(pl_module):
             matched = [pat for pat in self.trainable if fnmatch.fnmatchcase(name, pat)]
-            for pat in matched:
+            excluded = [pat for pat in self.frozen if fnmatch.fnmatchcase(name, pat)]
+            for pat in matched + excluded:
                 hits[pat] += 1
-            p.requires_grad_(bool(matched) and not name.startswith(fixed))
+            p.requires_grad_(bool(matched) and not excluded and not name.startswith(fixed))
         unused = [pat for pat, n in hits.items() if n == 0]
         if unused:
             experts = ", ".join(pl_module.policy.experts)
-            raise ValueError(f"StageFreezing.trainable: pattern '{unused[0]}' matches no parameter "
+            which = "trainable" if unused[0] in self.trainable else "frozen"
+            raise ValueError(f"StageFreezing.{which}: pattern '{unused[0]}' matches no parameter "
                              f"(experts: {experts}; patterns look like 'geometry.*')")
 
     def setup(self, trainer: pl.Trainer, pl_module: pl.LightningModule, stage: str) -> None:

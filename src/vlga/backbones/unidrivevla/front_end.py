@@ -48,7 +48,8 @@ class SparseFrontEnd(nn.Module):
         self.decoder = UnifiedDecoder(c)
         self.det_up, self.map_up, self.ego_up, self.motion_up = (nn.Linear(e, hidden_size) for _ in range(4))
         self.det_down, self.map_down, self.ego_down, self.motion_down = (nn.Linear(hidden_size, e) for _ in range(4))
-        self.occ_queries = nn.Parameter(torch.randn(c.num_occ, hidden_size))
+        # UniDriveVLA's Bench2Drive model has none (num_occ 0), and no tensor for them.
+        self.occ_queries = nn.Parameter(torch.randn(c.num_occ, hidden_size)) if c.num_occ else None
         self.counts = (c.num_det, c.num_map, c.num_occ, 1, c.num_det)
         self._init_heads()
 
@@ -77,10 +78,11 @@ class SparseFrontEnd(nn.Module):
         map_ = start(self.map_feature, self.map_anchor, dec.point_encoder)
         ego = start(self.ego_encoder(cams.maps[:, 0, -1]), self.ego_anchor, dec.box_encoder)  # front view, last level
         s1 = dec.stage1(det, map_, ego, cams)
+        occ = [] if self.occ_queries is None else [self.occ_queries.expand(b, -1, -1)]
         tokens = torch.cat([
             self.det_up(s1.det.feature) + self.det_up(s1.det.embed),
             self.map_up(s1.map.feature) + self.map_up(s1.map.embed),
-            self.occ_queries.expand(b, -1, -1),
+            *occ,
             self.ego_up(s1.ego.feature) + self.ego_up(s1.ego.embed),
             self.motion_up(s1.motion_token)], dim=1)
         return tokens, FrontEndState(cams, s1)
