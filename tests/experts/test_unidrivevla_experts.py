@@ -1,0 +1,90 @@
+"""UniDriveVLA's P and A inside vlga's MoT: what they read from upstream, the action stream's mask, and
+one-line errors."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from toy import toy
+
+from vlga.experts.action import T, X_T
+from vlga.experts.unidrivevla_action import UniDriveVLAActionConfig, UniDriveVLAActionExpert
+from vlga.experts.unidrivevla_perception import UniDriveVLAPerceptionConfig, UniDriveVLAPerceptionExpert
+from vlga.mot import MoT
+
+
+def action(**kw) -> UniDriveVLAActionExpert:
+    return UniDriveVLAActionExpert(UniDriveVLAActionConfig(sees=["x"], **kw)).eval()
+
+
+def hidden(a, batch):
+    torch.manual_seed(0)  # the same U stand-in each call
+    mot = MoT({"x": toy("x"), "action": a})
+    with torch.no_grad():
+        streams = {"x": mot.experts["x"].embed(batch, {}), "action": a.embed(batch, {})}
+        return mot(streams).hidden["action"]
+
+
+def step_batch(a, x_t):
+    g = torch.Generator().manual_seed(0)
+    return {**a.example_batch(2, g), "x": torch.randn(2, 5, 8, generator=g), X_T: x_t, T: torch.full((2,), 0.5)}
+
+
+def test_history_token_sees_only_itself_while_the_others_see_the_actions():
+    a = action()
+    x_t = torch.randn(2, 6, 2)
+    base, moved = hidden(a, step_batch(a, x_t)), hidden(a, step_batch(a, x_t + 1.0))
+    torch.testing.assert_close(moved[:, 0], base[:, 0])  # history | status + actions
+    assert not torch.allclose(moved[:, 1], base[:, 1]) and not torch.allclose(moved[:, 2:], base[:, 2:])
+
+
+def test_without_history_the_stream_is_status_then_actions_bidirectional():
+    a = action(history_token=False, num_commands=6, command_key="command_b2d")
+    batch = step_batch(a, torch.randn(2, 6, 2))
+    stream = a.embed(batch, {})
+    assert stream.tokens.shape[1] == 1 + 6 and bool((stream.segment == 1).all())
+    assert a.tokens.status_mlp.fc1.in_features == 6 + 6
+
+
+def test_status_comes_from_the_batch_or_from_perception():
+    a = action()
+    batch = step_batch(a, torch.randn(2, 6, 2))
+    predicted = torch.randn(2, 6)
+    gt = a.status(batch, {"perception": {"ego_status": predicted}})
+    a.ego_status_source = "predicted"
+    pred = a.status(batch, {"perception": {"ego_status": predicted}})
+    torch.testing.assert_close(pred[:, 3:], predicted)
+    torch.testing.assert_close(gt[:, :3], pred[:, :3])  # the command is an input in both protocols
+    assert not torch.allclose(gt[:, 3:], pred[:, 3:])
+    with pytest.raises(KeyError, match=r"upstream\['perception'\]\['ego_status'\]"):
+        a.status(batch, {})
+
+
+def test_perception_names_the_upstream_features_it_needs():
+    p = UniDriveVLAPerceptionExpert(UniDriveVLAPerceptionConfig())
+    g = torch.Generator().manual_seed(0)
+    batch, upstream = p.example_batch(2, g), p.example_upstream(2, g)
+    with pytest.raises(KeyError, match=r"upstream\['understanding'\]\['vision_levels'\]"):
+        p.embed(batch, {})
+    levels = upstream["understanding"]["vision_levels"]
+    with pytest.raises(ValueError, match="shares 3 vision levels"):
+        p.embed(batch, {"understanding": {**upstream["understanding"], "vision_levels": levels[:, :, :1].repeat(
+            1, 1, 3, 1, 1)}})
+
+
+def test_perception_tokens_follow_the_vision_features_and_losses_train_the_front_end():
+    p = UniDriveVLAPerceptionExpert(UniDriveVLAPerceptionConfig())
+    g = torch.Generator().manual_seed(0)
+    batch, upstream = p.example_batch(2, g), p.example_upstream(2, g)
+    stream = p.embed(batch, upstream)
+    c = p.config.front_end
+    assert stream.tokens.shape == (2, 2 * c.num_det + c.num_map + c.num_occ + 1, p.config.hidden_size)
+    shifted = {"understanding": {**upstream["understanding"],
+                                 "vision_levels": upstream["understanding"]["vision_levels"] + 1.0}}
+    assert not torch.allclose(p.embed(batch, shifted).tokens, stream.tokens)
+    out = p.read(stream.tokens, stream, batch)
+    assert out["ego_status"].shape == (2, 6) and out["agent_boxes"].shape == (2, c.num_det, 9)
+    losses = p.loss(out, stream, batch)
+    assert set(losses) == set(p.loss_names) and all(torch.isfinite(v) for v in losses.values())
+    sum(losses.values()).backward()
+    assert p.front_end.fusion.feature_proj[0].weight.grad.abs().sum() > 0
