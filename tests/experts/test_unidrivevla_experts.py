@@ -7,7 +7,7 @@ import pytest
 import torch
 from toy import toy
 
-from vlga.experts.action import T, X_T
+from vlga.experts.action import X_T, T
 from vlga.experts.unidrivevla_action import UniDriveVLAActionConfig, UniDriveVLAActionExpert
 from vlga.experts.unidrivevla_perception import UniDriveVLAPerceptionConfig, UniDriveVLAPerceptionExpert
 from vlga.mot import MoT

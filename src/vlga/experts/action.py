@@ -1,4 +1,7 @@
-"""Action expert A: flow matching on normalised per-step waypoint deltas, conditioned as paper App. A."""
+"""Action expert A: flow matching on normalised per-step waypoint deltas, conditioned as paper App. A.
+
+A variant kept for the benchmark model; the paper's A, inherited from UniDriveVLA, is ``unidrivevla_action``
+(vlga.experts.unidrivevla_action)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,7 @@
-"""Perception expert P: learned agent / map / occupancy / ego queries and their heads (UniDriveVLA layout)."""
+"""Perception expert P: learned agent / map / occupancy / ego queries and their heads (UniDriveVLA layout).
+
+A variant kept for the benchmark model; the paper's P, image-derived as UniDriveVLA's and loadable from its
+checkpoints, is ``unidrivevla_perception`` (vlga.experts.unidrivevla_perception)."""
 
 from __future__ import annotations
 

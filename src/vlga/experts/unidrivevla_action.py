@@ -20,9 +20,9 @@ from torch import Tensor, nn
 
 from vlga.backbones.unidrivevla.ego_status import STATUS_DIMS, ego_status_from_batch
 from vlga.checkpoints import load_module_file
-from vlga.conventions.horizon import NUM_COMMANDS, NUM_FUTURE_STEPS, NUM_PAST_STEPS
-from vlga.experts.action import EGO_STATUS_SOURCES, T, X_T, require
-from vlga.experts.base import Expert, ExpertConfig, StepFn, Stream
+from vlga.conventions.horizon import NUM_COMMANDS
+from vlga.experts.action import X_T, ActionConfig, ActionExpert, T, require
+from vlga.experts.base import Expert, StepFn, Stream
 from vlga.heads.flow_matching import euler_sample, interpolate, sample_time
 from vlga.heads.min_snr_flow import min_snr_flow_loss
 from vlga.heads.unidrivevla_conditioning import ActionTokens
@@ -30,8 +30,9 @@ from vlga.heads.waypoints import waypoints_to_deltas
 
 
 @dataclass
-class UniDriveVLAActionConfig(ExpertConfig):
-    """history_token: a token for the past waypoints (nuScenes model; its Bench2Drive model has none).
+class UniDriveVLAActionConfig(ActionConfig):
+    """The flow-time and sampling fields of :class:`ActionConfig`, plus: history_token: a token for the past
+    waypoints (nuScenes model; its Bench2Drive model has none).
     command_key / num_commands: the batch key of the navigation command and its classes (3; Bench2Drive: 6,
     ``command_b2d``). delta_mean / delta_std: fixed normalisation of the per-step deltas, metres (Bench2Drive:
     [-0.0222, 2.0249] / [0.6720, 1.8586]). min_snr_gamma, waypoint_loss_weight, waypoint_grad_window: the loss.
@@ -39,26 +40,16 @@ class UniDriveVLAActionConfig(ExpertConfig):
     ``perception_source`` expert's ``ego_status`` read-out). checkpoint: this expert's weights (vlga layout, from
     ``vlga convert-unidrivevla``), loaded strictly at build time; they train in the joint stage."""
 
-    sees: list[str] = field(default_factory=lambda: ["understanding", "perception", "geometry"])
     pattern: str = "block_causal"
-    num_future_steps: int = NUM_FUTURE_STEPS
-    num_past_steps: int = NUM_PAST_STEPS
     history_token: bool = True
     command_key: str = "command"
     num_commands: int = NUM_COMMANDS
     status_dims: int = STATUS_DIMS
     delta_mean: list[float] = field(default_factory=lambda: [0.0233, 2.2707])
     delta_std: list[float] = field(default_factory=lambda: [0.3427, 1.8668])
-    num_sample_steps: int = 10
-    time_beta_alpha: float = 1.5
-    time_beta_beta: float = 1.0
-    t_min: float = 0.001
-    time_min_period: float = 4e-3
-    time_max_period: float = 4.0
     min_snr_gamma: float = 5.0
     waypoint_loss_weight: float = 0.5
     waypoint_grad_window: int = 3
-    ego_status_source: str = "gt"
     perception_source: str = "perception"
     checkpoint: str | None = None
 
@@ -86,10 +77,7 @@ class UniDriveVLAActionExpert(Expert):
     def external_parts(self) -> tuple[str, ...]:
         return ("",) if self.config.checkpoint else ()
 
-    @staticmethod
-    def _check_source(source: str) -> None:
-        if source not in EGO_STATUS_SOURCES:
-            raise ValueError(f"ego_status_source '{source}' is not one of {', '.join(EGO_STATUS_SOURCES)}")
+    _check_source = ActionExpert._check_source
 
     def normalise(self, deltas_m: Tensor) -> Tensor:
         return (deltas_m - self.delta_mean) / self.delta_std

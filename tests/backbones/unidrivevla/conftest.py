@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from udv_golden import GOLDEN, MODEL, Golden, deepspeed_file, qwen_dir
+
 from vlga.backbones.unidrivevla.convert import convert
 
 

@@ -17,14 +17,18 @@ Replaced, because they are compiled or CUDA-only (each with the same arithmetic,
 Not reproduced: temporal instance banks (the first frame of a sequence is what runs: no cached instances),
 the OccWorld VAE decoder (built, not run), training-time masks (vlga uses the inference mask throughout).
 
+With --layouts it also builds the released 2B and 8B heads from their stage-2 configs on the meta device and
+writes their key -> shape layouts, which check vlga_base.yaml / vlga_large.yaml against the real key sets.
+
 Usage (a venv with torch, transformers==4.57.1's dependencies, peft, timm; no torchvision needed):
-    python tests/backbones/unidrivevla/generate_goldens.py \
+    python tests/backbones/unidrivevla/generate_goldens.py --layouts \
         --mirror /work/.mirror/xiaomi-research+unidrivevla/repo --out tests/backbones/unidrivevla/data
 """
 
 from __future__ import annotations
 
 import argparse
+import gzip
 import importlib.machinery
 import importlib.util
 import json
@@ -207,7 +211,7 @@ def install_stubs(root: Path) -> None:
     sys.path.insert(0, str(root / "nuScenes"))
     # UniDriveVLA's install: transformers 4.57.1 with its qwen3_vl modeling file replaced by theirs.
     import transformers
-    import transformers.models.qwen3_vl.configuration_qwen3_vl  # noqa: F401
+    import transformers.models.qwen3_vl.configuration_qwen3_vl
     if transformers.__version__ != "4.57.1":
         raise SystemExit(f"needs transformers 4.57.1 (UniDriveVLA's pin), found {transformers.__version__}")
     load_file_as("transformers.models.qwen3_vl.modeling_qwen3_vl",
@@ -323,6 +327,7 @@ def build_head(mods, tmp: Path):
                                    num_key_value_heads=cfg["kv"])
 
     processor = types.SimpleNamespace(tokenizer=StubTokenizer())
+    originals = vlm_mod.Qwen3VLForConditionalGeneration, head_mod.get_qwen_config
     vlm_mod.Qwen3VLForConditionalGeneration = tiny_vlm
     vlm_mod.AutoProcessor = types.SimpleNamespace(from_pretrained=lambda path: processor)
     head_mod.get_qwen_config = tiny_config
@@ -408,6 +413,7 @@ def build_head(mods, tmp: Path):
         loss_planning=loss, occworld_vae_config=vae, occworld_vae_path=str(tmp / "vae.pth"), feat_grad=True,
         feature_source="raw", unified_decoder_cfg=decoder, lora_cfg=LORA, driving_deepstack=True,
         inference_attn_impl="eager", attn_implementation="sdpa")
+    vlm_mod.Qwen3VLForConditionalGeneration, head_mod.get_qwen_config = originals
     # torch.compile of the level fusion is an optimisation only; run it eagerly.
     head.adaptive_feature_fusion = types.MethodType(head_mod.QwenVL3APlanningHead.adaptive_feature_fusion, head)
     return head.eval(), head_mod
@@ -602,10 +608,52 @@ def run(head, head_mod, mods, gen: torch.Generator) -> tuple[dict, dict]:
     return inputs, out
 
 
+#: Qwen3-VL's tokenizer length (151,643 BPE tokens + 26 added special tokens, as Qwen3's), before
+#: UniDriveVLA adds its six view tokens and resizes the embedding to the sum. Not read from a real snapshot.
+QWEN3_VL_TOKENIZER_LEN = 151669
+RELEASE_CONFIGS = {"2b": "unidrivevla_stage2_2b.py", "8b": "unidrivevla_stage2_8b.py"}
+
+
+def release_layout(mods, tmp: Path, size: str) -> dict[str, list[int]]:
+    """Key -> shape of ``planning_head`` as the released stage-2 config builds it, on the meta device."""
+    import copy
+    import os
+
+    head_mod = mods["unidrivevla.dense_heads.qwenvl3_vla_planning_head"]
+    vlm_mod = mods["unidrivevla.dense_heads.unidrivevla_vlm_qwenvl3"]
+    tokenizer = StubTokenizer()
+    tokenizer.vocab = {f"t{i}": i for i in range(QWEN3_VL_TOKENIZER_LEN)}
+    vlm_mod.AutoProcessor = types.SimpleNamespace(from_pretrained=lambda path: types.SimpleNamespace(
+        tokenizer=tokenizer))
+    rng = np.random.default_rng(0)
+    for name, shape in (("det", (900, 11)), ("map", (100, 20, 2)), ("motion", (10, 6, 12, 2))):
+        np.save(tmp / f"{size}_{name}.npy", rng.normal(size=shape).astype(np.float32))
+    (tmp / "vlm").mkdir(exist_ok=True)
+    torch.save({}, tmp / "vae.pth")
+    os.environ.update(VLM_PRETRAINED_PATH=str(tmp / "vlm"), OCCWORLD_VAE_PATH=str(tmp / "vae.pth"))
+    config = tmp / "src" / "nuScenes/projects/configs/UniDriveVLA" / RELEASE_CONFIGS[size]
+    scope: dict = {}
+    exec(compile(config.read_text(), str(config), "exec"), scope)  # a plain python config (mmcv style)
+    kwargs = copy.deepcopy(scope["model"]["planning_head"])
+    kwargs.pop("type")
+    decoder = kwargs["unified_decoder_cfg"]
+    decoder["det_instance_bank"]["anchor"] = str(tmp / f"{size}_det.npy")
+    decoder["map_instance_bank"]["anchor"] = str(tmp / f"{size}_map.npy")
+    decoder["motion_anchor"] = str(tmp / f"{size}_motion.npy")
+    # Target assigners, box coders and losses hold no tensors; they are left out rather than stubbed.
+    for key in [k for k in decoder if k.endswith(("_sampler", "_decoder")) or k.startswith("loss_")]:
+        decoder[key] = None
+    with torch.device("meta"):
+        head = head_mod.QwenVL3APlanningHead(**kwargs)
+    return {f"planning_head.{k}": list(v.shape) for k, v in head.state_dict().items()}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--mirror", type=Path, required=True, help="UniDriveVLA bare git repository")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "data")
+    parser.add_argument("--layouts", action="store_true",
+                        help="also write the released 2B / 8B models' key -> shape layouts (built on meta)")
     args = parser.parse_args()
     from safetensors.torch import save_file
 
@@ -621,6 +669,7 @@ def main() -> None:
         randomize(head, gen)
         weights = {f"planning_head.{k}": v.contiguous() for k, v in head.state_dict().items()}
         inputs, outputs = run(head, head_mod, mods, gen)
+        layouts = {size: release_layout(mods, tmp, size) for size in RELEASE_CONFIGS} if args.layouts else {}
     args.out.mkdir(parents=True, exist_ok=True)
     tensors = {**{f"weights/{k}": v for k, v in weights.items()}, **{f"inputs/{k}": v for k, v in inputs.items()},
                **{f"outputs/{k}": v for k, v in outputs.items()}}
@@ -631,7 +680,12 @@ def main() -> None:
                                       vocab=VOCAB, image_wh=IMAGE_WH, lora=LORA)))
     save_file({k: v.detach().float().clone() if v.is_floating_point() else v.clone()
                for k, v in tensors.items()}, str(args.out / "unidrivevla_tiny.safetensors"), metadata=meta)
-    print(f"{len(weights)} weights, {len(inputs)} inputs, {len(outputs)} outputs -> {args.out}")
+    for size, layout in layouts.items():
+        with gzip.open(args.out / f"unidrivevla_{size}_layout.json.gz", "wt") as f:
+            json.dump({"source": "xiaomi-research/unidrivevla", "commit": commit, "config": RELEASE_CONFIGS[size],
+                       "tensors": layout}, f)
+    print(f"{len(weights)} weights, {len(inputs)} inputs, {len(outputs)} outputs, "
+          f"{', '.join(f'{s}: {len(t)} release keys' for s, t in layouts.items())} -> {args.out}")
 
 
 if __name__ == "__main__":

@@ -11,8 +11,8 @@ import pytest
 import torch
 import yaml
 from safetensors.torch import load_file
-
 from udv_golden import MODEL, deepspeed_file, qwen_dir
+
 from vlga.backbones.unidrivevla.checkpoint import lora_pair
 from vlga.backbones.unidrivevla.convert import convert
 from vlga.checkpoints import CheckpointError

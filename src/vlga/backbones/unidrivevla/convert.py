@@ -29,9 +29,20 @@ from safetensors.torch import save_file
 from torch import Tensor
 
 from vlga.backbones.qwen3_vl.checkpoint import checkpoint_key, read_hf_config
-from vlga.backbones.unidrivevla.checkpoint import (DECODER, LM, LORA_INFIX, PREFIX, VLA, Layout, LayoutError,
-                                                   action_source, lora_pair, perception_source, read_layout,
-                                                   understanding_source)
+from vlga.backbones.unidrivevla.checkpoint import (
+    DECODER,
+    LM,
+    LORA_INFIX,
+    PREFIX,
+    VLA,
+    Layout,
+    LayoutError,
+    action_source,
+    lora_pair,
+    perception_source,
+    read_layout,
+    understanding_source,
+)
 from vlga.checkpoints import CheckpointError
 
 ROLES = {"understanding": "understanding", "unidrivevla_perception": "perception", "unidrivevla_action": "action"}
@@ -67,7 +78,7 @@ def read_state(path: str | Path) -> dict[str, Tensor]:
         raise CheckpointError(f"{path}: no such checkpoint file")
     try:
         raw = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
-    except Exception as exc:  # noqa: BLE001 - one line naming the file; nothing is unpickled beyond tensors
+    except Exception as exc:
         raise CheckpointError(f"{path}: cannot read with torch.load(weights_only=True) ({type(exc).__name__}: "
                               f"{exc})".splitlines()[0]) from exc
     for key in ("module", "state_dict"):
@@ -114,7 +125,8 @@ def expected_tensors(model_config: str | Path) -> dict[str, dict[str, tuple[int,
 
 
 def _same(a: Tensor, b: Tensor) -> bool:
-    return a.shape == b.shape and torch.equal(a, b)
+    """Equal tensors; a layout without values (meta tensors) can only agree in shape."""
+    return a.shape == b.shape and (a.is_meta or b.is_meta or torch.equal(a, b))
 
 
 @dataclass
@@ -213,7 +225,7 @@ def _drop_the_rest(plan: _Plan, expected, action_stats) -> None:
             why = "auxiliary depth supervision head (training only)"
         elif key in (f"{PREFIX}loss_planning.delta_mu", f"{PREFIX}loss_planning.delta_std"):
             want = mean if key.endswith("delta_mu") else std
-            if not torch.allclose(state[key].float(), torch.tensor(want), atol=1e-6):
+            if not state[key].is_meta and not torch.allclose(state[key].float(), torch.tensor(want), atol=1e-6):
                 raise CheckpointError(f"{report.source}: '{key}' = {state[key].tolist()}, but the action expert "
                                       f"normalises with {want} (set action.delta_mean / delta_std)")
             why = "the planning loss's normalisation; checked equal to action.delta_mean / delta_std"

@@ -21,7 +21,12 @@ from vlga.backbones.unidrivevla.attention import InstanceAttention
 from vlga.backbones.unidrivevla.config import SparsePerceptionConfig
 from vlga.backbones.unidrivevla.ffn import AsymmetricFFN
 from vlga.backbones.unidrivevla.keypoints import BoxKeyPoints, PointKeyPoints
-from vlga.backbones.unidrivevla.refine import BoxRefinement, EgoStatusRefinement, MotionRefinement, PointRefinement
+from vlga.backbones.unidrivevla.refine import (
+    BoxRefinement,
+    EgoStatusRefinement,
+    MotionRefinement,
+    PointRefinement,
+)
 
 #: Time since the previous frame that a first frame's velocity refinement divides by (Sparse4D's default), s.
 FIRST_FRAME_INTERVAL_S = 0.5

@@ -6,7 +6,7 @@ import torch
 from einops import rearrange
 from torch import Tensor, nn
 
-from vlga.backbones.unidrivevla.anchors import BOX_DIM, COS, H, SIN, VX, W, X, Z
+from vlga.backbones.unidrivevla.anchors import BOX_DIM, COS, SIN, VX, H, W, X, Z
 from vlga.backbones.unidrivevla.blocks import Scale, relu_ln_stack
 
 
