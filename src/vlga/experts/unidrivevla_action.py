@@ -77,7 +77,7 @@ class UniDriveVLAActionExpert(Expert):
     def external_parts(self) -> tuple[str, ...]:
         return ("",) if self.config.checkpoint else ()
 
-    _check_source = ActionExpert._check_source
+    _check_source = staticmethod(ActionExpert._check_source)
 
     def normalise(self, deltas_m: Tensor) -> Tensor:
         return (deltas_m - self.delta_mean) / self.delta_std
