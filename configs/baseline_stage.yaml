@@ -5,12 +5,17 @@
 seed_everything: 0
 model:
   policy: model/tiny.yaml
-  loss_weights:
-    perception.detection: 1.0
-    perception.occupancy: 1.0
-    perception.ego_status: 1.0
-    action.flow: 1.0
   drop_experts: [geometry]
+  stage:
+    loss_weights:
+      perception.detection: 1.0
+      perception.occupancy: 1.0
+      perception.ego_status: 1.0
+      action.flow: 1.0
+    # The map head is left out: neither nuScenes targets nor the demo carry map polylines, and a trainable
+    # head without a loss stalls DDP. With map labels, add "perception.map_head.*" and perception.map: 1.0.
+    trainable: ["perception.layers.*", "perception.norm.*", "perception.queries", "perception.detection_head.*",
+                "perception.occupancy_head.*", "perception.ego_status_head.*", "action.*"]
   optimizer:
     lr: 1.0e-4
     weight_decay: 1.0e-7
@@ -25,14 +30,3 @@ trainer:
   logger:
     class_path: lightning.pytorch.loggers.CSVLogger
     init_args: {save_dir: runs, name: baseline_stage}
-  callbacks:
-    - class_path: vlga.training.StageFreezing
-      init_args:
-        # The map head is left out: neither nuScenes targets nor the demo carry map polylines, and a trainable
-        # head without a loss stalls DDP. With map labels, add "perception.map_head.*" and perception.map: 1.0.
-        trainable: ["perception.layers.*", "perception.norm.*", "perception.queries", "perception.detection_head.*",
-                    "perception.occupancy_head.*", "perception.ego_status_head.*", "action.*"]
-    - class_path: vlga.training.EMA
-      init_args: {momentum: 2.0e-4, warmup_steps: 2000}
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args: {save_last: true, filename: "{epoch}-{step}"}

@@ -6,8 +6,10 @@
 seed_everything: 0
 model:
   policy: model/tiny.yaml
-  loss_weights:
-    geometry.pointmap: 1.0
+  stage:
+    loss_weights:
+      geometry.pointmap: 1.0
+    trainable: ["geometry.*"]      # the backbone is a declared frozen part and never trains
   optimizer:
     lr: 1.0e-4
     weight_decay: 1.0e-7
@@ -22,11 +24,3 @@ trainer:
   logger:
     class_path: lightning.pytorch.loggers.CSVLogger
     init_args: {save_dir: runs, name: geometry_stage}
-  callbacks:
-    - class_path: vlga.training.StageFreezing
-      init_args:
-        trainable: ["geometry.*"]      # the backbone is a declared frozen part and never trains
-    - class_path: vlga.training.EMA
-      init_args: {momentum: 2.0e-4, warmup_steps: 2000}
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args: {save_last: true, filename: "{epoch}-{step}"}

@@ -6,9 +6,11 @@
 seed_everything: 0
 model:
   policy: model/tiny.yaml
-  loss_weights:
-    action.flow: 1.0
-    geometry.pointmap: 0.1
+  stage:
+    loss_weights:
+      action.flow: 1.0
+      geometry.pointmap: 0.1
+    trainable: ["geometry.*", "action.*"]
   optimizer:
     lr: 5.0e-5
     weight_decay: 1.0e-7
@@ -24,11 +26,3 @@ trainer:
   logger:
     class_path: lightning.pytorch.loggers.CSVLogger
     init_args: {save_dir: runs, name: joint_stage}
-  callbacks:
-    - class_path: vlga.training.StageFreezing
-      init_args:
-        trainable: ["geometry.*", "action.*"]
-    - class_path: vlga.training.EMA
-      init_args: {momentum: 2.0e-4, warmup_steps: 2000}
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args: {save_last: true, filename: "{epoch}-{step}"}

@@ -19,8 +19,7 @@ OVERLAYS = sorted(str(p.relative_to(CONFIGS)) for d in ("nuscenes", "bench2drive
 
 def test_every_yaml_is_covered():
     covered = set(STAGES) | {f"model/{m}" for m in MODELS} | set(OVERLAYS)
-    covered |= {"model/qwen3_vl_tiny.yaml", "model/qwen3_vl_2b.yaml", "model/qwen3_vl_8b.yaml",
-                "model/dvgt2_full.yaml", "data/demo.yaml", "data/nuscenes.yaml", "data/bench2drive.yaml"}
+    covered |= {"data/demo.yaml", "data/nuscenes.yaml", "data/bench2drive.yaml"}
     every = {str(p.relative_to(CONFIGS)) for p in CONFIGS.rglob("*.yaml")}
     assert every <= covered, f"configs without a validating test: {sorted(every - covered)}"
 
@@ -43,7 +42,7 @@ def parse_only(args: list[str]):
 @pytest.mark.parametrize("stage", STAGES)
 def test_stage_config_validates(stage):
     cfg = parse_only(["--config", str(CONFIGS / stage)])
-    assert cfg.model.loss_weights and cfg.trainer.callbacks
+    assert cfg.model.stage.loss_weights and cfg.model.stage.trainable
 
 
 @pytest.mark.parametrize("overlay", OVERLAYS)
@@ -63,8 +62,8 @@ def test_tiny_builds_and_matches_its_policy_schema():
 def meta_policy(name: str) -> VLGAPolicy:
     data = yaml.safe_load((CONFIGS / "model" / name).read_text())
     for spec in data["experts"].values():  # architecture only: no weight files on this machine
-        for key in ("checkpoint", "backbone_checkpoint"):
-            spec["config"].pop(key, None)
+        spec["config"].pop("checkpoint", None)
+        spec["config"].get("backbone", {}).pop("weights", None)
     with torch.device("meta"):
         return VLGAPolicy(from_dict(PolicyConfig, data, name))
 

@@ -71,9 +71,7 @@ def test_unknown_loss_key_is_named(policy, demo_batch):
 
 def test_drop_experts_removes_the_stream_everywhere():
     cfg = load_policy_config(TINY)
-    cfg.drop_experts = ["geometry"]
-    p = VLGAPolicy(cfg)
+    p = VLGAPolicy(cfg, drop=["geometry"])
     assert "geometry" not in p.experts and p.experts["action"].sees == ("understanding", "perception")
-    cfg.drop_experts = ["action"]
     with pytest.raises(ValueError, match="planner cannot be dropped"):
-        VLGAPolicy(cfg)
+        VLGAPolicy(cfg, drop=["action"])

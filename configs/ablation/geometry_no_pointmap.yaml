@@ -2,17 +2,11 @@
 # flow-matching loss alone; with no L_pmap there is no geometry stage to start from.
 # Use: vlga fit --config configs/joint_stage.yaml --config configs/ablation/geometry_no_pointmap.yaml
 model:
-  loss_weights: {action.flow: 1.0, geometry.pointmap: 0.0}
+  stage:
+    loss_weights: {action.flow: 1.0, geometry.pointmap: 0.0}
+    trainable: ["geometry.*", "action.*"]
   init_from: null
 trainer:
   logger:
     class_path: lightning.pytorch.loggers.CSVLogger
     init_args: {save_dir: runs, name: ablation_geometry_no_pointmap}
-  callbacks:
-    - class_path: vlga.training.StageFreezing
-      init_args:
-        trainable: ["geometry.*", "action.*"]
-    - class_path: vlga.training.EMA
-      init_args: {momentum: 2.0e-4, warmup_steps: 2000}
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args: {save_last: true, filename: "{epoch}-{step}"}

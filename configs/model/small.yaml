@@ -1,34 +1,19 @@
 # Small VLGA for CPU benchmarks (benchmarks/mot_planning.py): 8 MoT layers, U and G 256 wide (FFN 768), P and
 # A 128 wide, 4 query / 2 KV heads of 16; the tiny Qwen3-VL vision tower and tiny DVGT-2 as feature sources.
 # Deep enough that the MoT layers, not the fixed-cost backbones, dominate as they do at paper size.
-# Maps 1:1 onto vlga.policy.PolicyConfig.
+# The MoT takes its RoPE from U. Maps 1:1 onto vlga.policy.PolicyConfig.
 mot:
-  rope_theta: 5000000.0
-  mrope_section: [4, 2, 2]
   attention_backend: sdpa
 planner: action
 experts:
   understanding:
     type: understanding
     config:
-      vocab_size: 1024
+      preset: qwen3_vl_tiny
       hidden_size: 256
       intermediate_size: 768
       num_layers: 8
-      num_heads: 4
-      num_kv_heads: 2
-      head_dim: 16
-      tie_word_embeddings: true
-      rope_theta: 5000000.0
-      mrope_section: [4, 2, 2]
-      vision:
-        depth: 2
-        hidden_size: 32
-        intermediate_size: 64
-        num_heads: 2
-        out_hidden_size: 256
-        num_position_embeddings: 64
-        deepstack_visual_indexes: [0]
+      vision: {out_hidden_size: 256}
   perception:
     type: perception
     config:
@@ -49,7 +34,7 @@ experts:
       num_kv_heads: 2
       head_dim: 16
       sees: [understanding, perception]
-      backbone_preset: tiny
+      backbone: {type: dvgt2, config: {preset: tiny}}
       unshuffle: 2
       decoder: {num_layers: 2, num_heads: 4, ffn_ratio: 4, head_hidden_size: 64}
   action:

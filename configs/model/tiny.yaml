@@ -1,27 +1,13 @@
 # Tiny VLGA for CPU demos and tests: every expert 2 layers, 4 query / 2 KV heads of 16. U is a random tiny
-# Qwen3-VL (equal to QWEN3_VL_PRESETS["tiny"]) with the generated demo tokenizer; G reads the tiny DVGT-2.
-# Maps 1:1 onto vlga.policy.PolicyConfig.
+# Qwen3-VL (preset qwen3_vl_tiny) with the generated demo tokenizer; G reads the tiny DVGT-2.
+# The MoT takes its RoPE from U. Maps 1:1 onto vlga.policy.PolicyConfig.
 mot:
-  rope_theta: 5.0e+06
-  mrope_section: [4, 2, 2]
   attention_backend: sdpa
 planner: action
 experts:
   understanding:
     type: understanding
-    config:
-      vocab_size: 1024
-      hidden_size: 64
-      intermediate_size: 128
-      num_layers: 2
-      num_heads: 4
-      num_kv_heads: 2
-      head_dim: 16
-      tie_word_embeddings: true
-      rope_theta: 5.0e+06
-      mrope_section: [4, 2, 2]
-      vision: {depth: 2, hidden_size: 32, intermediate_size: 64, num_heads: 2, out_hidden_size: 64,
-               num_position_embeddings: 64, deepstack_visual_indexes: [0]}
+    config: {preset: qwen3_vl_tiny}
   perception:
     type: perception
     config: {hidden_size: 32, intermediate_size: 64, num_layers: 2, num_heads: 4, num_kv_heads: 2, head_dim: 16,
@@ -29,7 +15,7 @@ experts:
   geometry:
     type: geometry
     config: {hidden_size: 64, intermediate_size: 128, num_layers: 2, num_heads: 4, num_kv_heads: 2, head_dim: 16,
-             sees: [understanding, perception], backbone_preset: tiny, unshuffle: 2,
+             sees: [understanding, perception], backbone: {type: dvgt2, config: {preset: tiny}}, unshuffle: 2,
              decoder: {num_layers: 2, num_heads: 4, ffn_ratio: 4, head_hidden_size: 64}}
   action:
     type: action

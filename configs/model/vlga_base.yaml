@@ -3,39 +3,13 @@
 # Weights are read from checkpoints/ in the layout README's "Using the real pretrained backbones" describes.
 # Maps 1:1 onto vlga.policy.PolicyConfig. FlexAttention is the GPU backend; use sdpa on CPU.
 mot:
-  rope_theta: 5000000.0
-  mrope_section: [24, 20, 20]
   attention_backend: flex
 planner: action
 experts:
   understanding:
     type: understanding
     config:
-      vocab_size: 151936
-      num_kv_heads: 8
-      head_dim: 128
-      rms_norm_eps: 1.0e-06
-      rope_theta: 5000000.0
-      mrope_section: [24, 20, 20]
-      hidden_size: 2048
-      intermediate_size: 6144
-      num_layers: 28
-      num_heads: 16
-      tie_word_embeddings: true
-      vision:
-        num_heads: 16
-        patch_size: 16
-        temporal_patch_size: 2
-        spatial_merge_size: 2
-        num_position_embeddings: 2304
-        hidden_act: gelu_pytorch_tanh
-        image_mean: [0.5, 0.5, 0.5]
-        image_std: [0.5, 0.5, 0.5]
-        depth: 24
-        hidden_size: 1024
-        intermediate_size: 4096
-        out_hidden_size: 2048
-        deepstack_visual_indexes: [5, 11, 17]
+      preset: qwen3_vl_2b
       checkpoint: checkpoints/Qwen3-VL-2B-Instruct
       gradient_checkpointing: true
   perception:
@@ -65,8 +39,7 @@ experts:
       num_kv_heads: 8
       head_dim: 128
       sees: [understanding, perception]
-      backbone_preset: full
-      backbone_checkpoint: checkpoints/dvgt2.pt
+      backbone: {type: dvgt2, config: {preset: full}, weights: checkpoints/dvgt2.pt}
       unshuffle: 2
       decoder: {num_layers: 5, num_heads: 8, ffn_ratio: 4, head_hidden_size: 256}
       supervision_stride: 1

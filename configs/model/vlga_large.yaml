@@ -1,39 +1,13 @@
 # VLGA-Large: Qwen3-VL-8B as U (36 layers, 4096 wide, 32 q / 8 kv heads x 128); P and A 4096 wide, FFN 2048;
 # G sized to d_VLM = 4096. Same checkpoint layout as vlga_base.yaml. Maps 1:1 onto vlga.policy.PolicyConfig.
 mot:
-  rope_theta: 5000000.0
-  mrope_section: [24, 20, 20]
   attention_backend: flex
 planner: action
 experts:
   understanding:
     type: understanding
     config:
-      vocab_size: 151936
-      num_kv_heads: 8
-      head_dim: 128
-      rms_norm_eps: 1.0e-06
-      rope_theta: 5000000.0
-      mrope_section: [24, 20, 20]
-      hidden_size: 4096
-      intermediate_size: 12288
-      num_layers: 36
-      num_heads: 32
-      tie_word_embeddings: false
-      vision:
-        num_heads: 16
-        patch_size: 16
-        temporal_patch_size: 2
-        spatial_merge_size: 2
-        num_position_embeddings: 2304
-        hidden_act: gelu_pytorch_tanh
-        image_mean: [0.5, 0.5, 0.5]
-        image_std: [0.5, 0.5, 0.5]
-        depth: 27
-        hidden_size: 1152
-        intermediate_size: 4304
-        out_hidden_size: 4096
-        deepstack_visual_indexes: [8, 16, 24]
+      preset: qwen3_vl_8b
       checkpoint: checkpoints/Qwen3-VL-8B-Instruct
       gradient_checkpointing: true
   perception:
@@ -63,8 +37,7 @@ experts:
       num_kv_heads: 8
       head_dim: 128
       sees: [understanding, perception]
-      backbone_preset: full
-      backbone_checkpoint: checkpoints/dvgt2.pt
+      backbone: {type: dvgt2, config: {preset: full}, weights: checkpoints/dvgt2.pt}
       unshuffle: 2
       decoder: {num_layers: 5, num_heads: 8, ffn_ratio: 4, head_hidden_size: 256}
       supervision_stride: 1

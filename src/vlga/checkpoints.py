@@ -1,4 +1,5 @@
-"""Weights in and out: Lightning ``.ckpt`` (resume) and safetensors (export). Nothing is ever unpickled."""
+"""Policy weights in and out: Lightning ``.ckpt`` (resume) and safetensors (export), read and checked by
+:mod:`vlga.weights`. Nothing is ever unpickled."""
 
 from __future__ import annotations
 
@@ -6,14 +7,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import torch
-from safetensors.torch import load_file, save
-from torch import nn
+from safetensors.torch import save
 
+from vlga import weights
 from vlga.atomic import atomic_write_bytes
-
-
-class CheckpointError(ValueError):
-    """A checkpoint file is missing, unreadable or does not match the model; the message names it."""
+from vlga.config import from_dict
+from vlga.policy import EXPERTS_PREFIX, PolicyConfig, VLGAPolicy, load_policy_config
+from vlga.weights import CheckpointError
 
 
 def latest_checkpoint(path: str | Path) -> Path:
@@ -30,22 +30,16 @@ def latest_checkpoint(path: str | Path) -> Path:
     return found[-1]
 
 
-def external_prefixes(policy: nn.Module, frozen_only: bool = False) -> dict[str, str]:
+def external_prefixes(policy: VLGAPolicy, frozen_only: bool = False) -> dict[str, str]:
     """state-dict prefix -> source file, for the parts the experts load from their own files at build time
-    (only those now frozen, with ``frozen_only``: what a checkpoint may leave out)."""
+    (their ``external_weights``; only those now frozen, with ``frozen_only``: what a checkpoint may leave out)."""
     out = {}
-    for name, expert in policy.mot.experts.items():
-        for part in expert.external_parts():
+    for name, expert in policy.experts.items():
+        for part, source in expert.external_weights().items():
             module = expert.get_submodule(part) if part else expert
             if not frozen_only or not any(p.requires_grad for p in module.parameters()):
-                prefix = f"mot.experts.{name}." + (f"{part}." if part else "")
-                out[prefix] = _source_of(expert, part)
+                out[f"{EXPERTS_PREFIX}{name}." + (f"{part}." if part else "")] = source
     return out
-
-
-def _source_of(expert: nn.Module, part: str) -> str:
-    c = expert.config
-    return str(getattr(c, "backbone_checkpoint", None) if part == "backbone" else getattr(c, "checkpoint", None))
 
 
 @dataclass(frozen=True)
@@ -61,56 +55,60 @@ class Checkpoint:
     hyper_parameters: dict
 
     @staticmethod
-    def read(path: str | Path, prefer_ema: bool = True) -> "Checkpoint":
+    def read(path: str | Path, prefer_ema: bool = True) -> Checkpoint:
         path = latest_checkpoint(path)
-        try:
-            if path.suffix == ".safetensors":
-                return Checkpoint(path, load_file(str(path)), {})
-            raw = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as exc:  # noqa: BLE001 - any read failure becomes one line naming the file
-            raise CheckpointError(f"{path}: cannot read checkpoint ({type(exc).__name__}: {exc})".splitlines()[0]) from exc
-        if "state_dict" not in raw:
+        raw = weights.read_file(path)
+        if path.suffix == ".safetensors":
+            return Checkpoint(path, raw, {})
+        if not isinstance(raw, dict) or "state_dict" not in raw:
             raise CheckpointError(f"{path}: not a Lightning checkpoint (no 'state_dict')")
         state = {k.removeprefix("policy."): v for k, v in raw["state_dict"].items() if k.startswith("policy.")}
         ema = raw.get("vlga_ema") if prefer_ema else None
-        for name, value in (ema or {}).items():
-            state[f"mot.experts.{name}"] = value
+        for name, value in (ema or {}).items():  # EMA names are relative to the experts
+            state[f"{EXPERTS_PREFIX}{name}"] = value
         return Checkpoint(path, state, raw.get("hyper_parameters", {}))
 
 
-def load_weights(policy: nn.Module, source: str | Path | Checkpoint, strict: bool = True) -> None:
+def load_weights(policy: VLGAPolicy, source: str | Path | Checkpoint, strict: bool = True) -> None:
     """Load into ``policy``; any missing, unexpected or mis-shaped key fails naming it before anything changes."""
     ckpt = source if isinstance(source, Checkpoint) else Checkpoint.read(source)
-    state, where = ckpt.state, ckpt.path
-    own = policy.state_dict()
     # Exports omit training-only parts (the pointmap decoder) and checkpoints omit frozen parts that the
     # experts already loaded from their own files; their absence is expected.
     optional = _training_only_prefixes(policy) + tuple(external_prefixes(policy))
-    missing = [k for k in own if k not in state and not k.startswith(optional)]
-    unexpected = [k for k in state if k not in own]
-    shaped = [k for k in state if k in own and state[k].shape != own[k].shape]
-    if shaped:
-        k = shaped[0]
-        raise CheckpointError(f"{where}: tensor '{k}' has shape {tuple(state[k].shape)}, model expects "
-                              f"{tuple(own[k].shape)} ({len(shaped)} mis-shaped)")
-    if strict and (missing or unexpected):
-        k = (missing or unexpected)[0]
-        kind = "missing" if missing else "unexpected"
-        raise CheckpointError(f"{where}: {kind} key '{k}' ({len(missing)} missing, {len(unexpected)} unexpected)")
-    policy.load_state_dict(state, strict=False)
+    weights.load(policy, ckpt.state, str(ckpt.path), strict=strict, optional=optional)
 
 
-def _training_only_prefixes(policy: nn.Module) -> tuple[str, ...]:
-    return tuple(f"mot.experts.{n}.{part}." for n, e in policy.mot.experts.items() for part in e.training_only_parts)
+def load_policy(checkpoint: str | Path, config_path: str | None = None) -> VLGAPolicy:
+    """A policy with its weights, from a Lightning ``.ckpt`` (its own policy config and dropped experts
+    unless ``config_path`` is given) or from an exported ``.safetensors`` plus the ``configs/model/*.yaml``
+    it was built from (with the dropped experts removed)."""
+    ckpt = Checkpoint.read(checkpoint)
+    hp, drop = ckpt.hyper_parameters, ()
+    if config_path:
+        config, where = load_policy_config(config_path), str(config_path)
+    elif ckpt.path.suffix == ".ckpt":
+        if "policy" not in hp:
+            raise CheckpointError(f"{ckpt.path}: no vlga policy hyper-parameters; pass the model config too")
+        where, drop = f"{ckpt.path}:hyper_parameters.policy", hp.get("drop_experts") or ()
+        config = from_dict(PolicyConfig, hp["policy"], where)
+    else:
+        raise CheckpointError(f"{ckpt.path}: a .safetensors export needs the model config (planner_config)")
+    policy = VLGAPolicy(config, where, drop, f"{ckpt.path}:hyper_parameters.drop_experts")
+    load_weights(policy, ckpt)
+    return policy
 
 
-def inference_state_dict(policy: nn.Module) -> dict[str, torch.Tensor]:
+def _training_only_prefixes(policy: VLGAPolicy) -> tuple[str, ...]:
+    return tuple(f"{EXPERTS_PREFIX}{n}.{part}." for n, e in policy.experts.items() for part in e.training_only_parts)
+
+
+def inference_state_dict(policy: VLGAPolicy) -> dict[str, torch.Tensor]:
     """Weights an inference deployment needs: everything but the experts' training-only parts."""
     drop = _training_only_prefixes(policy)
     return {k: v.detach().contiguous().cpu() for k, v in policy.state_dict().items() if not k.startswith(drop)}
 
 
-def export_safetensors(policy: nn.Module, out: str | Path) -> Path:
+def export_safetensors(policy: VLGAPolicy, out: str | Path) -> Path:
     out = Path(out)
     if out.exists():
         raise CheckpointError(f"{out}: already exists; refusing to overwrite (choose another --out)")

@@ -13,6 +13,7 @@ TOOLS: dict[str, str] = {
     "prepare": "vlga.data.prepare:main",
     "synth": "vlga.data.synth:main",
     "experts": "vlga.cli:experts_main",
+    "backbones": "vlga.cli:backbones_main",
     "export": "vlga.cli:export_main",
     "visualize": "vlga.cli:visualize_main",
     "b2d-score": "vlga.closed_loop.b2d_score:main",
@@ -27,12 +28,13 @@ def _tool(target: str) -> Callable[[list[str]], int]:
 
 def _user_errors() -> tuple[type[BaseException], ...]:
     """Exceptions that mean bad input, printed as one line with exit status 2: vlga's config, checkpoint and
-    data errors are ValueErrors; a config-derived missing key is a KeyError; plus the parser's own errors."""
+    data errors are ValueErrors; a config-derived missing key is a KeyError; plug-in registry errors; plus the
+    parser's own errors."""
     from jsonargparse import ArgumentError
 
-    from vlga.experts.registry import ExpertRegistryError
+    from vlga.registry import RegistryError
 
-    return (ValueError, KeyError, ExpertRegistryError, FileNotFoundError, ArgumentError)
+    return (ValueError, KeyError, RegistryError, FileNotFoundError, ArgumentError)
 
 
 def _one_line(exc: BaseException) -> str:
@@ -67,6 +69,7 @@ def run_dir(trainer) -> Path:
 
 
 def build_cli(args: list[str], run: bool = True):
+    from lightning.pytorch.callbacks import ModelCheckpoint
     from lightning.pytorch.cli import LightningCLI
 
     from vlga.data.datamodule import NuScenesDataModule
@@ -94,8 +97,12 @@ def build_cli(args: list[str], run: bool = True):
 
     # Passing the process's own argv explicitly makes LightningCLI warn about a double source.
     args_or_none = None if args == sys.argv[1:] else args
+    # Every run keeps last.ckpt (what test, resume and export find), besides any callbacks its YAML lists; the
+    # module adds its EMA itself (configure_callbacks).
+    shared = {"callbacks": [ModelCheckpoint(save_last=True, filename="{epoch}-{step}")]}
     # Subclass mode: a plain `data:` block is the nuScenes/demo module; Bench2Drive names its class_path.
-    return VLGACLI(VLGAModule, NuScenesDataModule, subclass_mode_data=True, args=args_or_none, run=run, seed_everything_default=0,
+    return VLGACLI(VLGAModule, NuScenesDataModule, subclass_mode_data=True, args=args_or_none, run=run,
+                   seed_everything_default=0, trainer_defaults=shared,
                    save_config_kwargs={"overwrite": True}, parser_kwargs={"exit_on_error": False})
 
 
@@ -104,7 +111,19 @@ def experts_main(argv: list[str]) -> int:
     argparse.ArgumentParser(prog="vlga experts", description="List registered experts and their origin.").parse_args(argv)
     from vlga.experts import available
 
-    rows = [(e.name, e.origin, e.target) for e in available()]
+    return _print_registry(available())
+
+
+def backbones_main(argv: list[str]) -> int:
+    argparse.ArgumentParser(prog="vlga backbones",
+                            description="List registered geometry backbones and their origin.").parse_args(argv)
+    from vlga.backbones import available
+
+    return _print_registry(available())
+
+
+def _print_registry(entries) -> int:
+    rows = [(e.name, e.origin, e.target) for e in entries]
     widths = [max(len(r[i]) for r in rows + [("name", "origin", "target")]) for i in range(3)]
     for row in [("name", "origin", "target")] + rows:
         print("  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip())
@@ -118,11 +137,10 @@ def export_main(argv: list[str]) -> int:
     p.add_argument("--ckpt", required=True, help="a .ckpt file or a run directory (its newest last.ckpt)")
     p.add_argument("--out", required=True, help="output .safetensors path (never overwritten)")
     args = p.parse_args(argv)
-    from vlga.checkpoints import export_safetensors, latest_checkpoint
-    from vlga.policy import load_planner
+    from vlga.checkpoints import export_safetensors, latest_checkpoint, load_policy
 
     src = latest_checkpoint(args.ckpt)
-    out = export_safetensors(load_planner(None, src).policy, args.out)
+    out = export_safetensors(load_policy(src), args.out)
     print(f"exported {src} -> {out}")
     return 0
 

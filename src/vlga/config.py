@@ -47,3 +47,24 @@ def _coerce(tp: Any, value: Any, where: str) -> Any:
     if tp in (int, float, str, bool) and not isinstance(value, tp):
         raise ConfigError(f"{where}: expected {tp.__name__}, got {type(value).__name__} {value!r}")
     return value
+
+
+def resolve_preset(block: Mapping[str, Any] | None, presets: Mapping[str, Mapping[str, Any]],
+                   where: str) -> dict[str, Any]:
+    """A YAML block naming ``preset: <name>`` -> that preset with the block's other keys laid over it;
+    nested mappings merge key by key (``vision: {depth: 3}`` changes one field of the preset's vision)."""
+    block = dict(block or {})
+    name = block.pop("preset", None)
+    if name is None:
+        return block
+    if name not in presets:
+        raise ConfigError(f"{where}.preset: unknown preset '{name}' (available: {', '.join(presets) or 'none'})")
+    return _merged(presets[name], block)
+
+
+def _merged(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in over.items():
+        out[key] = _merged(out[key], value) if isinstance(value, Mapping) and isinstance(out.get(key), Mapping) \
+            else value
+    return out

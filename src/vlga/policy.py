@@ -8,16 +8,22 @@ autograd graph. Planning runs every expert but the planner once, then only the p
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import torch
+import yaml
 from torch import Tensor, nn
 
+from vlga.config import ConfigError, from_dict
 from vlga.experts import registry
 from vlga.experts.base import Expert, Stream
 from vlga.mot.assembler import KVPrefix, MoT, MoTConfig
+
+#: Where a policy's state dict keeps the experts (the MoT holds them); EMA and exports name keys below it.
+EXPERTS_PREFIX = "mot.experts."
 
 
 @dataclass
@@ -31,13 +37,11 @@ class ExpertSpec:
 @dataclass
 class PolicyConfig:
     """experts: ordered name -> spec (an expert may only see experts listed before it);
-    planner: the expert whose ``generate`` yields ``trajectory`` (B, 6, 2) at inference;
-    drop_experts: experts left out of this build and out of every ``sees`` list (ablations, e.g. no G)."""
+    planner: the expert whose ``generate`` yields ``trajectory`` (B, 6, 2) at inference."""
 
     experts: dict[str, ExpertSpec] = field(default_factory=dict)
     mot: MoTConfig = field(default_factory=MoTConfig)
     planner: str = "action"
-    drop_experts: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -47,29 +51,36 @@ class RunResult:
 
 
 class VLGAPolicy(nn.Module):
-    def __init__(self, config: PolicyConfig):
+    """``drop``: experts left out of this build and out of every ``sees`` list (ablations, e.g. no G; the
+    YAML's ``model.drop_experts``). ``where`` / ``drop_where``: those configs' paths in messages."""
+
+    def __init__(self, config: PolicyConfig, where: str = "model.policy", drop: Sequence[str] = (),
+                 drop_where: str = "model.drop_experts"):
         super().__init__()
         self.config = config
-        unknown = [n for n in config.drop_experts if n not in config.experts]
-        if unknown or config.planner in config.drop_experts:
-            raise ValueError(f"model.policy.drop_experts: cannot drop '{(unknown or [config.planner])[0]}' "
-                             f"(configured: {', '.join(config.experts)}; the planner cannot be dropped)")
+        unknown = [n for n in drop if n not in config.experts]
+        if unknown or config.planner in drop:
+            raise ConfigError(f"{drop_where}: cannot drop '{(unknown or [config.planner])[0]}' "
+                              f"(configured: {', '.join(config.experts)}; the planner cannot be dropped)")
         built: dict[str, Expert] = {}
         for name, spec in config.experts.items():
-            if name in config.drop_experts:
+            if name in drop:
                 continue
             if isinstance(spec, Mapping):
                 spec = ExpertSpec(**spec)
             block = dict(spec.config)
             if "sees" in block:
-                block["sees"] = [s for s in block["sees"] if s not in config.drop_experts]
-            expert = registry.build(name, spec.type, block)
-            expert.config.sees = [s for s in expert.config.sees if s not in config.drop_experts]
+                block["sees"] = [s for s in block["sees"] if s not in drop]
+            expert = registry.build(name, spec.type, block, f"{where}.experts")
+            expert.config.sees = [s for s in expert.config.sees if s not in drop]
             built[name] = expert
-        self.mot = MoT(built, config.mot)
+        try:
+            self.mot = MoT(built, config.mot)
+        except ValueError as exc:  # the MoT names keys relative to this block
+            raise ConfigError(f"{where}.{exc}") from exc
         if config.planner and config.planner not in built:
-            raise ValueError(f"model.policy.planner: '{config.planner}' is not among the configured experts "
-                             f"({', '.join(built)})")
+            raise ConfigError(f"{where}.planner: '{config.planner}' is not among the configured experts "
+                              f"({', '.join(built)})")
 
     @property
     def experts(self) -> Mapping[str, Expert]:
@@ -169,57 +180,6 @@ class VLGAPolicy(nn.Module):
         return {**{f"{n}.{k}": v for n, o in result.outputs.items() for k, v in o.items()}, **generated}
 
 
-def load_policy_config(path: str) -> PolicyConfig:
+def load_policy_config(path: str | Path) -> PolicyConfig:
     """A ``configs/model/*.yaml`` file (the ``model.policy`` block) as a typed :class:`PolicyConfig`."""
-    import yaml
-
-    from vlga.config import from_dict
-
-    with open(path) as f:
-        data = yaml.safe_load(f)
-    return from_dict(PolicyConfig, data, f"{path}")
-
-
-#: Closed-loop agent ego-status settings -> the planner's conditioning source. "sensors" conditions on the
-#: measured status; "none" on the agent's zeroed status; "predicted" on P's self-prediction.
-AGENT_EGO_SOURCES = {"sensors": "gt", "gt": "gt", "none": "gt", "predicted": "predicted"}
-
-
-class CheckpointPlanner:
-    """A trained policy behind the closed-loop agent's ``plan(batch, ego_status_source)`` protocol."""
-
-    def __init__(self, policy: VLGAPolicy):
-        self.policy = policy.eval()
-
-    @torch.no_grad()
-    def plan(self, batch: dict[str, Tensor], ego_status_source: str) -> Tensor:
-        """uint8 (or [0, 1] float) images, B = 1 batches -> (B, 6, 2) waypoints, metres, LIDAR frame."""
-        if ego_status_source not in AGENT_EGO_SOURCES:
-            raise ValueError(f"ego_status_source: '{ego_status_source}' is not one of "
-                             f"{', '.join(AGENT_EGO_SOURCES)}")
-        images = batch["images"]
-        if images.dtype == torch.uint8:
-            batch = {**batch, "images": images.float().div(255.0)}
-        source = AGENT_EGO_SOURCES[ego_status_source]
-        return self.policy.plan(batch, ego_status_source=source)["trajectory"].float()
-
-
-def load_planner(config_path: str | None, checkpoint: str) -> CheckpointPlanner:
-    """A planner from a Lightning ``.ckpt`` (its own policy config; ``config_path`` may be None) or from an
-    exported ``.safetensors`` plus the ``configs/model/*.yaml`` it was trained with."""
-    from vlga.checkpoints import Checkpoint, CheckpointError, load_weights
-
-    ckpt = Checkpoint.read(checkpoint)
-    if config_path:
-        config = load_policy_config(config_path)
-    elif ckpt.path.suffix == ".ckpt":
-        from vlga.config import from_dict
-
-        if "policy" not in ckpt.hyper_parameters:
-            raise CheckpointError(f"{ckpt.path}: no vlga policy hyper-parameters; pass the model config too")
-        config = from_dict(PolicyConfig, ckpt.hyper_parameters["policy"], f"{ckpt.path}:hyper_parameters.policy")
-    else:
-        raise CheckpointError(f"{ckpt.path}: a .safetensors export needs the model config (planner_config)")
-    policy = VLGAPolicy(config)
-    load_weights(policy, ckpt)
-    return CheckpointPlanner(policy)
+    return from_dict(PolicyConfig, yaml.safe_load(Path(path).read_text()), str(path))

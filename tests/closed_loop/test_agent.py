@@ -1,8 +1,6 @@
 """VLGAAgent end to end without CARLA: a synthetic sensor dict, a fake planner with a known trajectory."""
 
 import math
-import sys
-import types
 from types import SimpleNamespace
 
 import numpy as np
@@ -38,9 +36,7 @@ def _world(forward, right):
 
 def _agent(tmp_path, monkeypatch, traj, route_fr, **cfg):
     planner = FakePlanner(traj)
-    policy = types.ModuleType("vlga.policy")
-    policy.load_planner = lambda config, checkpoint: planner
-    monkeypatch.setitem(sys.modules, "vlga.policy", policy)
+    monkeypatch.setattr("vlga.closed_loop.agent.load_planner", lambda config, checkpoint: planner)
     lines = ["planner_config: model.yaml", "checkpoint: model.safetensors", "device: cpu",
              "image_size: [18, 32]", *(f"{k}: {v}" for k, v in cfg.items())]
     (tmp_path / "agent.yaml").write_text("\n".join(lines) + "\n")

@@ -63,11 +63,11 @@ def test_checkpoint_round_trip_is_strict_and_frozen(tmp_path):
     state = dict(src.state_dict())
     state.pop("queries")
     save_file({k: v.contiguous() for k, v in state.items()}, str(tmp_path / "bad.safetensors"))
-    with pytest.raises(ValueError, match="missing 'queries'"):
+    with pytest.raises(ValueError, match=r"1 missing \(first: 'queries'\)"):
         perception(checkpoint=str(tmp_path / "bad.safetensors"))
     state["queries"] = torch.zeros(3, 64)
     save_file({k: v.contiguous() for k, v in state.items()}, str(tmp_path / "shape.safetensors"))
-    with pytest.raises(ValueError, match="'queries' has shape"):
+    with pytest.raises(ValueError, match=r"1 mis-shaped \(first: 'queries' is \[3, 64\]"):
         perception(checkpoint=str(tmp_path / "shape.safetensors"))
 
 
@@ -84,5 +84,5 @@ def test_unidrivevla_key_map_loads_mot_weights(tmp_path):
     assert torch.equal(loaded.layers[0].mlp.down_proj.weight, src.layers[0].mlp.down_proj.weight)
     del theirs[next(iter(key_map))]
     save_file(theirs, str(tmp_path / "u2.safetensors"))
-    with pytest.raises(ValueError, match="missing UniDriveVLA key"):
+    with pytest.raises(ValueError, match=r"UniDriveVLA layout\): 1 missing \(first: 'planning_head"):
         perception(checkpoint=str(tmp_path / "u2.safetensors"), checkpoint_format="unidrivevla")

@@ -82,7 +82,7 @@ def test_plugin_that_is_not_an_expert(site):
 def test_bad_config_key_is_named():
     from vlga.config import ConfigError
 
-    with pytest.raises(ConfigError, match=r"model.experts.act.config: unknown key 'hiden_size'"):
+    with pytest.raises(ConfigError, match=r"model.policy.experts.act.config: unknown key 'hiden_size'"):
         experts.build("act", "action", {"hiden_size": 3})
 
 

@@ -4,9 +4,9 @@ import pytest
 import torch
 
 from vlga import experts
-from vlga.backbones.qwen3_vl import demo_tokenizer
 from vlga.experts.understanding import UnderstandingExpert
 from vlga.mot import MoT, MoTConfig
+from vlga.text.tokenizer import demo_tokenizer
 
 
 @pytest.fixture(scope="module")

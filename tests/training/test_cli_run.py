@@ -45,7 +45,7 @@ def test_fit_test_export_round_trip(workdir, capsys):
     torch.testing.assert_close(weights[f"mot.experts.{name}"], raw["vlga_ema"][name])
     # the export plans exactly like the checkpoint it came from (EMA weights in both)
     from vlga.data.datamodule import NuScenesDataModule
-    from vlga.policy import load_planner
+    from vlga.closed_loop.planner import load_planner
 
     dm = NuScenesDataModule(batch_size=1)
     dm.setup("validate")
@@ -76,7 +76,7 @@ def test_bad_expert_config_key_is_one_line(workdir):
     cfg = workdir / "configs/model/tiny.yaml"
     cfg.write_text(cfg.read_text().replace("num_sample_steps: 10", "num_sampel_steps: 10"))
     code, err = vlga("fit", "--config", "configs/geometry_stage.yaml", *fast())
-    assert code == 2 and len(err) == 1 and "model.experts.action.config: unknown key 'num_sampel_steps'" in err[0]
+    assert code == 2 and len(err) == 1 and "model.policy.experts.action.config: unknown key 'num_sampel_steps'" in err[0]
 
 
 def test_predict_visualize_and_experts_after_fit(workdir, capsys):

@@ -14,7 +14,7 @@ def test_frozen_backbone_is_not_copied_into_checkpoints(workdir):
     torch.save(backbone.state_dict(), workdir / "dvgt2_tiny.pt")
     cfg_path = workdir / "configs/model/tiny.yaml"
     cfg = yaml.safe_load(cfg_path.read_text())
-    cfg["experts"]["geometry"]["config"]["backbone_checkpoint"] = str(workdir / "dvgt2_tiny.pt")
+    cfg["experts"]["geometry"]["config"]["backbone"]["weights"] = str(workdir / "dvgt2_tiny.pt")
     cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))
 
     assert main(["fit", "--config", "configs/geometry_stage.yaml", *fast()]) == 0
@@ -42,9 +42,9 @@ def test_checkpoint_from_another_backbone_file_is_refused(workdir, capsys):
     torch.save(DVGT2(DVGT2Config.preset("tiny")).state_dict(), workdir / "b.pt")
     cfg_path = workdir / "configs/model/tiny.yaml"
     text = cfg_path.read_text()
-    cfg_path.write_text(text.replace("backbone_preset: tiny", f"backbone_preset: tiny, backbone_checkpoint: {workdir / 'a.pt'}"))
+    cfg_path.write_text(text.replace("config: {preset: tiny}}", f"config: {{preset: tiny}}, weights: {workdir / 'a.pt'}}}"))
     assert main(["fit", "--config", "configs/geometry_stage.yaml", *fast()]) == 0
-    cfg_path.write_text(text.replace("backbone_preset: tiny", f"backbone_preset: tiny, backbone_checkpoint: {workdir / 'b.pt'}"))
+    cfg_path.write_text(text.replace("config: {preset: tiny}}", f"config: {{preset: tiny}}, weights: {workdir / 'b.pt'}}}"))
     assert main(["test", "--config", "configs/geometry_stage.yaml", "--trainer.limit_test_batches", "1",
                  "--trainer.enable_progress_bar", "false"]) == 2
     assert "loads it from" in capsys.readouterr().err

@@ -8,15 +8,14 @@ import yaml
 
 from conftest import fast
 from vlga.cli import build_cli
-from vlga.training.callbacks import StageFreezing
+from vlga.training.stage import Stage
 
 STAGES = {"geometry_stage": {}, "joint_stage": {"--model.init_from": "null"}, "baseline_stage": {}}
 
 
 def trainable_patterns(stage: str) -> list[str]:
     cfg = yaml.safe_load(open(f"configs/{stage}.yaml"))
-    (cb,) = [c for c in cfg["trainer"]["callbacks"] if c["class_path"].endswith("StageFreezing")]
-    return cb["init_args"]["trainable"]
+    return cfg["model"]["stage"]["trainable"]
 
 
 @pytest.mark.parametrize("stage", sorted(STAGES))
@@ -50,7 +49,7 @@ def test_stage_trains_exactly_what_its_yaml_says(workdir, stage):
 def test_unmatched_freezing_pattern_is_named(workdir):
     cli = build_cli(["--config", "configs/geometry_stage.yaml", *fast()], run=False)
     with pytest.raises(ValueError, match="pattern 'geometery.\\*' matches no parameter"):
-        StageFreezing(["geometery.*"]).apply(cli.model)
+        Stage({"geometry.pointmap": 1.0}, ["geometery.*"]).apply(cli.model.policy)
 
 
 def test_joint_stage_starts_from_the_geometry_stage_output(workdir):

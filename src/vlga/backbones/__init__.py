@@ -1,6 +1,19 @@
-"""Frozen pretrained backbones, implemented natively and loaded from their published checkpoints."""
+"""Pretrained feature sources, implemented natively and loaded from their published checkpoints: Qwen3-VL
+(the understanding expert's vision tower and decoder layout) and the geometry backbones behind
+:class:`GeometryBackbone` (DVGT-2 built in; others register under the ``vlga.backbones`` entry-point
+group). Importing this package imports no backbone implementation.
+"""
 
-from vlga.backbones.dvgt2 import DVGT2, DVGT2Config, load_dvgt2
-from vlga.backbones.qwen3_vl import QWEN3_VL_PRESETS, load_qwen3_vl
+from vlga.backbones.base import GeometryBackbone
+from vlga.backbones.registry import (
+    BackboneRegistryError,
+    BackboneSpec,
+    available,
+    build,
+    get,
+    register,
+    unregister,
+)
 
-__all__ = ["DVGT2", "DVGT2Config", "load_dvgt2", "QWEN3_VL_PRESETS", "load_qwen3_vl"]
+__all__ = ["BackboneRegistryError", "BackboneSpec", "GeometryBackbone", "available", "build", "get", "register",
+           "unregister"]

@@ -1,11 +1,18 @@
-"""What the closed-loop agent needs from the model: one call from a batch to a trajectory."""
+"""What the closed-loop agent needs from the model, and the trained policy behind it."""
 
 from __future__ import annotations
 
-import importlib
 from typing import Protocol, runtime_checkable
 
+import torch
 from torch import Tensor
+
+from vlga.checkpoints import load_policy
+from vlga.policy import VLGAPolicy
+
+#: Agent ego-status settings -> the planner's conditioning source. "sensors" conditions on the measured
+#: status; "none" on the agent's zeroed status; "predicted" on P's self-prediction.
+AGENT_EGO_SOURCES = {"sensors": "gt", "gt": "gt", "none": "gt", "predicted": "predicted"}
 
 
 @runtime_checkable
@@ -21,15 +28,26 @@ class Planner(Protocol):
     def plan(self, batch: dict[str, Tensor], ego_status_source: str) -> Tensor: ...
 
 
-def load_planner(config_path: str, checkpoint: str) -> Planner:
-    """``vlga.policy.load_planner``, imported only when an agent starts (it pulls in the whole model)."""
-    try:
-        policy = importlib.import_module("vlga.policy")
-    except ImportError as exc:
-        raise RuntimeError("the closed-loop agent needs vlga.policy.load_planner, which is not importable "
-                           f"({exc})") from None
-    planner = policy.load_planner(config_path, checkpoint)
-    if not isinstance(planner, Planner):
-        raise TypeError(f"vlga.policy.load_planner returned {type(planner).__name__}, which has no "
-                        "plan(batch, ego_status_source) method")
-    return planner
+class CheckpointPlanner:
+    """A trained policy behind the :class:`Planner` protocol."""
+
+    def __init__(self, policy: VLGAPolicy):
+        self.policy = policy.eval()
+
+    @torch.no_grad()
+    def plan(self, batch: dict[str, Tensor], ego_status_source: str) -> Tensor:
+        """uint8 (or [0, 1] float) images, B = 1 batches -> (B, 6, 2) waypoints, metres, LIDAR frame."""
+        if ego_status_source not in AGENT_EGO_SOURCES:
+            raise ValueError(f"ego_status_source: '{ego_status_source}' is not one of "
+                             f"{', '.join(AGENT_EGO_SOURCES)}")
+        images = batch["images"]
+        if images.dtype == torch.uint8:
+            batch = {**batch, "images": images.float().div(255.0)}
+        source = AGENT_EGO_SOURCES[ego_status_source]
+        return self.policy.plan(batch, ego_status_source=source)["trajectory"].float()
+
+
+def load_planner(config_path: str | None, checkpoint: str) -> CheckpointPlanner:
+    """A planner from a Lightning ``.ckpt`` (its own policy config; ``config_path`` may be None) or from an
+    exported ``.safetensors`` plus the ``configs/model/*.yaml`` it was trained with."""
+    return CheckpointPlanner(load_policy(checkpoint, config_path))

@@ -5,7 +5,7 @@ entry-point group as third-party experts; importing this package imports none of
 """
 
 from vlga.experts.base import Expert, ExpertConfig, Stream
-from vlga.experts.registry import ExpertEntry, ExpertRegistryError, available, build, get, register, unregister
+from vlga.experts.registry import ExpertRegistryError, available, build, get, register, unregister
 
-__all__ = ["Expert", "ExpertConfig", "Stream", "ExpertEntry", "ExpertRegistryError", "available", "build",
-           "get", "register", "unregister"]
+__all__ = ["Expert", "ExpertConfig", "Stream", "ExpertRegistryError", "available", "build", "get", "register",
+           "unregister"]

@@ -12,8 +12,8 @@ from torch import Tensor, nn
 from vlga.conventions.horizon import NUM_FUTURE_STEPS, NUM_PAST_STEPS
 from vlga.experts.base import Expert, ExpertConfig, StepFn, Stream
 from vlga.heads.conditioning import ActionConditioning
-from vlga.heads.flow_matching import euler_sample, interpolate, masked_mse, sample_time, velocity_target
 from vlga.heads.waypoints import deltas_to_waypoints, waypoints_to_deltas
+from vlga.nn.flow_matching import euler_sample, interpolate, masked_mse, sample_time, velocity_target
 
 EGO_STATUS_SOURCES = ("gt", "predicted")
 X_T, T = "action_x_t", "action_t"  # batch overrides: (B, S, 2) normalised noisy deltas and (B,) flow time

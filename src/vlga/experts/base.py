@@ -10,7 +10,10 @@ from typing import Any, ClassVar
 import torch
 from torch import Tensor, nn
 
-from vlga.mot.layers import ExpertLayer, RMSNorm
+from vlga.mot.protocol import RotarySpec
+from vlga.mot.stream import Stream
+from vlga.nn.expert_layer import ExpertLayer
+from vlga.nn.norm import RMSNorm
 
 
 @dataclass
@@ -35,22 +38,6 @@ class ExpertConfig:
     gradient_checkpointing: bool = False
 
 
-@dataclass
-class Stream:
-    """An expert's tokens entering the MoT.
-
-    tokens (B, N, D); valid (B, N) bool, False on padding; position_ids (3, B, N) when the expert owns its
-    positions (M-RoPE), else None and the assembler continues 1-D ids after the preceding streams; segment
-    (B, N) block ids for block_causal; extras: expert-private state carried from embed to read/loss.
-    """
-
-    tokens: Tensor
-    valid: Tensor
-    position_ids: Tensor | None = None
-    segment: Tensor | None = None
-    extras: dict[str, Any] = field(default_factory=dict)
-
-
 StepFn = Callable[[Mapping[str, Any]], Mapping[str, Tensor]]
 
 
@@ -63,6 +50,10 @@ class Expert(nn.Module, ABC):
     frozen_parts: submodules no stage may train (pretrained feature sources such as a vision tower).
     training_only_parts: submodules dropped at inference and from exported weights.
     loss_names: the losses :meth:`loss` may return, addressed in configs as ``<expert>.<loss>``.
+    presets: named YAML blocks a config may start from (``preset: <name>``, then field overrides).
+
+    A constructor rejects a bad config with ValueError; a ConfigError it raises names the key relative to
+    the expert's YAML block (``config.backbone.config.depth: ...``), and the registry prefixes the block.
     """
 
     Config: ClassVar[type[ExpertConfig]] = ExpertConfig
@@ -70,6 +61,7 @@ class Expert(nn.Module, ABC):
     frozen_parts: ClassVar[tuple[str, ...]] = ()
     training_only_parts: ClassVar[tuple[str, ...]] = ()
     loss_names: ClassVar[tuple[str, ...]] = ()
+    presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
 
     def __init__(self, config: ExpertConfig):
         super().__init__()
@@ -108,11 +100,11 @@ class Expert(nn.Module, ABC):
         Experts that decode in one pass return None."""
         return None
 
-    def external_parts(self) -> tuple[str, ...]:
-        """Submodules ("" = the whole expert) whose weights this config loads from files of their own (a
-        pretrained checkpoint). While frozen they are left out of training checkpoints and reloaded from
+    def external_weights(self) -> dict[str, str]:
+        """{submodule ("" = the whole expert): file} for the parts this config loads from files of their own
+        (pretrained checkpoints). While frozen they are left out of training checkpoints and reloaded from
         those files, so a 2B/8B run does not write its frozen backbones into every ``.ckpt``."""
-        return ()
+        return {}
 
     def example_batch(self, batch_size: int, generator: torch.Generator) -> dict[str, Any]:
         """Minimal valid inputs for :meth:`embed`; used by the contract tests and by plugin authors."""
@@ -126,6 +118,11 @@ class Expert(nn.Module, ABC):
     @property
     def pattern(self) -> str:
         return self.config.pattern
+
+    @property
+    def rope(self) -> RotarySpec | None:
+        """The rotary embedding this expert's pretrained weights expect; None lets the MoT choose."""
+        return None
 
     def is_frozen(self) -> bool:
         return not any(p.requires_grad for p in self.parameters())

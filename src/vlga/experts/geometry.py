@@ -1,4 +1,5 @@
-"""Geometry expert G: frozen DVGT-2 patch features -> unshuffle -> projector -> G tokens (Sec 3.3, App A)."""
+"""Geometry expert G: frozen backbone patch features (DVGT-2 by default) -> unshuffle -> projector -> G tokens
+(Sec 3.3, App A). The backbone is any registered :class:`vlga.backbones.GeometryBackbone`."""
 
 from __future__ import annotations
 
@@ -11,21 +12,21 @@ import torch
 from einops import rearrange
 from torch import Tensor, nn
 
-from vlga.backbones.dvgt2.config import DVGT2Config
-from vlga.backbones.dvgt2.loader import load_dvgt2
-from vlga.backbones.dvgt2.model import DVGT2
+from vlga import backbones
+from vlga.backbones import BackboneSpec
 from vlga.experts.base import Expert, ExpertConfig, Stream
-from vlga.heads.pixel_shuffle import unshuffle_grid
 from vlga.heads.pointmap import PointmapDecoder, PointmapDecoderConfig
 from vlga.heads.pointmap_loss import depth_in_range, pointmap_loss, pool_targets
+from vlga.nn.pixel_shuffle import unshuffle_grid
 
 REQUEST_POINTMAP = "decode_pointmap"  # batch flag: read() also decodes the pointmap (visualisation)
 
 
 @dataclass
 class GeometryConfig(ExpertConfig):
-    """backbone_preset: DVGT2Config preset; backbone_checkpoint: DVGT-2 weights (None: random, tests only).
-    unshuffle: stride of the space-to-depth on each view's patch grid (2 = App. A's 3,060 tokens; 1 =
+    """backbone: the registered geometry backbone, its config block and weights file (default: the tiny
+    DVGT-2, random, for tests and the demo; the published one is ``{type: dvgt2, config: {preset: full},
+    weights: checkpoints/dvgt2.pt}``). unshuffle: stride of the space-to-depth on each view's patch grid (2 = App. A's 3,060 tokens; 1 =
     Sec. 3.3's 12,240). projector_hidden_size: width of the 2-layer projector (None: hidden_size).
     num_views: cameras with a learned view embedding (1-D RoPE ids do not say which camera a token came from).
     supervision_stride: 1 = per-pixel loss; s > 1 = GT and mask averaged over s×s pixel cells and the decoder
@@ -35,8 +36,7 @@ class GeometryConfig(ExpertConfig):
     """
 
     sees: list[str] = field(default_factory=lambda: ["understanding", "perception"])
-    backbone_preset: str = "tiny"
-    backbone_checkpoint: str | None = None
+    backbone: BackboneSpec = field(default_factory=lambda: BackboneSpec("dvgt2", {"preset": "tiny"}))
     unshuffle: int = 2
     projector_hidden_size: int | None = None
     num_views: int = 6
@@ -57,12 +57,7 @@ class GeometryExpert(Expert):
         super().__init__(config)
         if config.unshuffle < 1:
             raise ValueError(f"unshuffle must be >= 1, got {config.unshuffle}")
-        backbone_config = DVGT2Config.preset(config.backbone_preset)
-        self.backbone = (
-            load_dvgt2(config.backbone_checkpoint, backbone_config)
-            if config.backbone_checkpoint
-            else DVGT2(backbone_config)
-        )
+        self.backbone = backbones.build(config.backbone, "config.backbone")
         self.backbone.requires_grad_(False).eval()
         self.stride_px = self.backbone.patch_size * config.unshuffle
         if self.stride_px % config.supervision_stride:
@@ -80,8 +75,8 @@ class GeometryExpert(Expert):
             config.hidden_size, self.stride_px // config.supervision_stride, config.decoder
         )
 
-    def external_parts(self) -> tuple[str, ...]:
-        return ("backbone",) if self.config.backbone_checkpoint else ()
+    def external_weights(self) -> dict[str, str]:
+        return {"backbone": self.config.backbone.weights} if self.config.backbone.weights else {}
 
     def train(self, mode: bool = True) -> "GeometryExpert":
         super().train(mode)
@@ -92,8 +87,7 @@ class GeometryExpert(Expert):
         """images (B, V, 3, H, W) float [0, 1] -> (B, V, H/ps, W/ps, d_g), no grad; bf16 autocast on CUDA."""
         autocast = torch.autocast("cuda", dtype=torch.bfloat16) if images.is_cuda else nullcontext()
         with torch.no_grad(), autocast:
-            features = self.backbone(images[:, None])
-        return features[:, 0].float()
+            return self.backbone(images).float()
 
     def embed(self, batch: Mapping[str, Any], upstream: Mapping[str, Mapping[str, Tensor]]) -> Stream:
         images = batch.get("images")

@@ -4,14 +4,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import torch
 from einops import repeat
-from safetensors.torch import load_file
 from torch import Tensor, nn
 
+from vlga import weights
 from vlga.conventions.bev import OCC_GRID_SIZE
 from vlga.conventions.horizon import NUM_COMMANDS
 from vlga.experts.base import Expert, ExpertConfig, Stream
@@ -19,7 +18,7 @@ from vlga.heads.detection import DetectionHead, box_residual
 from vlga.heads.ego_status import EgoStatusHead, ego_status_loss
 from vlga.heads.map import MapHead
 from vlga.heads.occupancy import OccupancyHead, occupancy_loss
-from vlga.heads.set_loss import set_loss
+from vlga.nn.set_loss import set_loss
 
 #: Where UniDriveVLA keeps the perception expert's MoT weights (a Qwen3VLTextModel with embed_tokens removed),
 #: read from its QwenVL3APlanningHead / Qwen3VLWithExpertModel / UniDriveVLA detector code.
@@ -120,45 +119,29 @@ class PerceptionExpert(Expert):
             if config.freeze_checkpoint:
                 self.requires_grad_(False)
 
-    def external_parts(self) -> tuple[str, ...]:
-        if not self.config.checkpoint:
-            return ()
+    def external_weights(self) -> dict[str, str]:
+        path = self.config.checkpoint
+        if not path:
+            return {}
         # UniDriveVLA's file holds only the MoT layers and final norm; vlga's holds the whole expert.
-        return ("",) if self.config.checkpoint_format == "vlga" else ("layers", "norm")
+        return {"": path} if self.config.checkpoint_format == "vlga" else {"layers": path, "norm": path}
 
     def load_checkpoint(self, path: str, checkpoint_format: str) -> None:
-        if not Path(path).is_file():
-            raise FileNotFoundError(f"perception.checkpoint {path}: no such file")
-        state = load_file(path)
-        if checkpoint_format == "unidrivevla":
-            key_map = unidrivevla_key_map(self.config.num_layers)
-            missing = sorted(k for k in key_map if k not in state)
-            if missing:
-                raise ValueError(
-                    f"perception.checkpoint {path}: missing UniDriveVLA key '{missing[0]}' "
-                    f"({len(missing)} missing)"
-                )
-            self.load_state_dict({ours: state[theirs] for theirs, ours in key_map.items()}, strict=False)
+        """Strictly, by :mod:`vlga.weights`: the whole expert ("vlga"), or the MoT layers and final norm
+        through :func:`unidrivevla_key_map` ("unidrivevla", keys named as in that file)."""
+        if checkpoint_format not in ("vlga", "unidrivevla"):
+            raise ValueError(f"perception.checkpoint_format '{checkpoint_format}' is not one of vlga, unidrivevla")
+        where = f"perception.checkpoint {path}"
+        state = weights.as_tensors(weights.read_file(path), where)
+        if checkpoint_format == "vlga":
+            weights.load(self, state, where)
             return
-        if checkpoint_format != "vlga":
-            raise ValueError(
-                f"perception.checkpoint_format '{checkpoint_format}' is not one of vlga, unidrivevla"
-            )
         own = self.state_dict()
-        missing, unexpected = sorted(set(own) - set(state)), sorted(set(state) - set(own))
-        if missing or unexpected:
-            what = f"missing '{missing[0]}'" if missing else f"unexpected '{unexpected[0]}'"
-            raise ValueError(
-                f"perception.checkpoint {path}: {what} ({len(missing)} missing, "
-                f"{len(unexpected)} unexpected keys)"
-            )
-        bad = [k for k in own if own[k].shape != state[k].shape]
-        if bad:
-            raise ValueError(
-                f"perception.checkpoint {path}: '{bad[0]}' has shape {tuple(state[bad[0]].shape)}, "
-                f"expected {tuple(own[bad[0]].shape)}"
-            )
-        self.load_state_dict(state)
+        key_map = unidrivevla_key_map(self.config.num_layers)
+        expected = {theirs: weights.TensorInfo.of(own[ours]) for theirs, ours in key_map.items()}
+        found = {k: weights.TensorInfo.of(state[k]) for k in key_map if k in state}  # the rest is not ours
+        weights.check(found, expected, f"{where} (UniDriveVLA layout)")
+        self.load_state_dict({ours: state[theirs] for theirs, ours in key_map.items()}, strict=False)
 
     def embed(self, batch: Mapping[str, Any], upstream: Mapping[str, Mapping[str, Tensor]]) -> Stream:
         b = batch_size_of(batch, "perception")

@@ -18,23 +18,27 @@ from einops import rearrange
 from tokenizers import Tokenizer
 from torch import Tensor, nn
 
-from vlga.backbones.qwen3_vl.checkpoint import check_token_ids, load_weights
+from vlga.backbones.qwen3_vl.checkpoint import check_token_ids, expert_fields, load_weights
 from vlga.backbones.qwen3_vl.config import Qwen3VLVisionConfig
 from vlga.backbones.qwen3_vl.patchify import patchify
-from vlga.backbones.qwen3_vl.prompt import VIEW_ORDER, VIEW_TOKENS, DrivingPrompt
-from vlga.backbones.qwen3_vl.rope_index import mrope_positions
-from vlga.backbones.qwen3_vl.tokenizer import demo_tokenizer, load_tokenizer
+from vlga.backbones.qwen3_vl.presets import QWEN3_VL_PRESETS
 from vlga.backbones.qwen3_vl.vision import Qwen3VLVisionTower
+from vlga.config import from_dict
 from vlga.experts.base import Expert, ExpertConfig, Stream
+from vlga.mot.protocol import RotarySpec
+from vlga.text.prompt import VIEW_ORDER, VIEW_TOKENS, DrivingPrompt
+from vlga.text.rope_index import mrope_positions
+from vlga.text.tokenizer import demo_tokenizer, load_tokenizer
 
 
 @dataclass
 class UnderstandingConfig(ExpertConfig):
-    """Qwen3-VL text decoder + vision tower; defaults are the tiny CPU demo.
+    """Qwen3-VL text decoder + vision tower; defaults are the tiny CPU demo (preset ``qwen3_vl_tiny``; the
+    published sizes are ``qwen3_vl_2b`` / ``qwen3_vl_8b``).
 
-    rope_theta / mrope_section: the decoder's M-RoPE, to be passed on to the MoTConfig. checkpoint: a Hugging
-    Face Qwen3-VL directory, loaded at construction (the architecture fields must match it; see
-    ``load_qwen3_vl``). tokenizer: a tokenizer.json; default the checkpoint's, else the generated demo.
+    rope_theta / mrope_section: the decoder's M-RoPE; the MoT applies it to every stream. checkpoint: a
+    Hugging Face Qwen3-VL directory, loaded at construction (the architecture fields must match it; see
+    :func:`load_qwen3_vl`). tokenizer: a tokenizer.json; default the checkpoint's, else the generated demo.
     view_tokens: tags in prompt order; view_order: batch view shown at each prompt slot.
     """
 
@@ -56,6 +60,7 @@ class UnderstandingExpert(Expert):
     Config: ClassVar[type[ExpertConfig]] = UnderstandingConfig
     position_rule: ClassVar[str] = "own"
     frozen_parts: ClassVar[tuple[str, ...]] = ("visual",)
+    presets = QWEN3_VL_PRESETS
 
     def __init__(self, config: UnderstandingConfig):
         views = list(range(config.num_views))
@@ -87,8 +92,13 @@ class UnderstandingExpert(Expert):
             tied_head = ("lm_head.weight",) if config.tie_word_embeddings else ()
             load_weights(self, config.checkpoint, ignore=tied_head)
 
-    def external_parts(self) -> tuple[str, ...]:
-        return ("",) if self.config.checkpoint else ()
+    def external_weights(self) -> dict[str, str]:
+        return {"": self.config.checkpoint} if self.config.checkpoint else {}
+
+    @property
+    def rope(self) -> RotarySpec:
+        """The decoder's M-RoPE: the MoT applies it to every stream."""
+        return RotarySpec(float(self.config.rope_theta), tuple(self.config.mrope_section))
 
     @staticmethod
     def _tokenizer(config: UnderstandingConfig) -> Tokenizer:
@@ -171,3 +181,12 @@ class UnderstandingExpert(Expert):
             "ego_past_traj": torch.randn(batch_size, 4, 2, generator=generator) * 5.0,
         }
 
+
+def load_qwen3_vl(checkpoint_dir: str | Path, **overrides: Any) -> UnderstandingExpert:
+    """The U expert a Hugging Face Qwen3-VL directory describes, loaded strictly; ``overrides`` set other
+    config fields (e.g. compute_logits=True, tokenizer=...; vision={...} merges into the vision block).
+    Parameters keep the stored dtype (bfloat16 for the published weights) and live on the CPU."""
+    fields = expert_fields(checkpoint_dir)
+    vision = {**fields.pop("vision"), **overrides.pop("vision", {})}
+    data = {**fields, **overrides, "vision": vision, "checkpoint": str(checkpoint_dir)}
+    return UnderstandingExpert(from_dict(UnderstandingConfig, data, "qwen3_vl"))

@@ -1,1 +1,2 @@
-"""Read-out heads and their losses: small modules the experts compose; importing this package imports none."""
+"""Driving read-out heads and their losses (detection, map, occupancy, ego status, pointmap, action
+conditioning): small modules the experts compose, built on vlga.nn; importing this package imports none."""

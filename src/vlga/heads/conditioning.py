@@ -7,7 +7,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from vlga.conventions.horizon import NUM_COMMANDS
-from vlga.heads.time_embedding import sinusoidal_time_embedding
+from vlga.nn.time_embedding import sinusoidal_time_embedding
 
 
 def mlp2(d_in: int, d_hidden: int, d_out: int) -> nn.Sequential:

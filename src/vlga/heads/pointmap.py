@@ -9,7 +9,7 @@ import torch
 from einops import rearrange
 from torch import Tensor, nn
 
-from vlga.heads.pixel_shuffle import shuffle_grid
+from vlga.nn.pixel_shuffle import shuffle_grid
 
 OUT_CHANNELS = 4  # x, y, z in metres and the confidence logit
 

@@ -1,6 +1,12 @@
-"""Generic Mixture-of-Transformers: per-expert weights coupled by one masked joint attention per layer."""
+"""Generic Mixture-of-Transformers: per-expert weights coupled by one masked joint attention per layer.
 
-from vlga.mot.assembler import MoT, MoTConfig, KVPrefix
+It states what it needs from an expert (:class:`ExpertProtocol`) and imports no expert.
+"""
+
+from vlga.mot.assembler import KVPrefix, MoT, MoTConfig
 from vlga.mot.mask import TokenMeta, VisibilityRules
+from vlga.mot.protocol import ExpertProtocol, RotarySpec
+from vlga.mot.stream import Stream
 
-__all__ = ["MoT", "MoTConfig", "KVPrefix", "TokenMeta", "VisibilityRules"]
+__all__ = ["ExpertProtocol", "KVPrefix", "MoT", "MoTConfig", "RotarySpec", "Stream", "TokenMeta",
+           "VisibilityRules"]

@@ -7,8 +7,8 @@ and the result is split back to each expert's O-projection and FFN.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import torch
 from einops import repeat
@@ -17,19 +17,22 @@ from torch.utils.checkpoint import checkpoint
 
 from vlga.mot.attention import AttentionPlan
 from vlga.mot.mask import TokenMeta, VisibilityRules
-from vlga.mot.rope import InterleavedMRoPE, apply_rope
+from vlga.mot.protocol import ExpertProtocol, RotarySpec
+from vlga.mot.stream import Stream
+from vlga.nn.rope import InterleavedMRoPE, apply_rope
 
-if TYPE_CHECKING:  # experts import mot.layers, so the assembler only names them
-    from vlga.experts.base import Expert, Stream
+#: Rotary base when no expert brings its own (Qwen3-VL's), so a MoT of fresh experts behaves like one with U.
+DEFAULT_ROPE_THETA = 5_000_000.0
 
 
 @dataclass
 class MoTConfig:
-    """rope_theta / mrope_section: the shared rotary embedding (Qwen3-VL: 5e6, [24, 20, 20] for Dh=128);
-    mrope_section None takes an expert's own (a pretrained VLM's), else splits Dh/2 into near-thirds.
+    """rope_theta / mrope_section: the shared rotary embedding. Leave them None: the MoT takes the one of the
+    expert that owns it (a pretrained VLM's ``rope``); with no owner, theta 5e6 and head_dim/2 split into
+    near-thirds. A value set here must agree with the owner's.
     attention_backend: sdpa (dense boolean mask; CPU default) or flex (block mask; GPU)."""
 
-    rope_theta: float = 5_000_000.0
+    rope_theta: float | None = None
     mrope_section: list[int] | None = None
     attention_backend: str = "sdpa"
 
@@ -59,15 +62,13 @@ class MoTOutput:
     prefix: KVPrefix | None  # the input prefix extended by this call's experts, when requested
 
 
-def _as_list(value) -> list:
-    return list(value) if isinstance(value, (list, tuple)) else [value]
-
-
 class MoT(nn.Module):
-    def __init__(self, experts: dict[str, Expert], config: MoTConfig | None = None):
+    """Error messages name keys relative to the policy block (``experts.<name>.config.<key>``)."""
+
+    def __init__(self, experts: Mapping[str, ExpertProtocol], config: MoTConfig | None = None):
         super().__init__()
         if not experts:
-            raise ValueError("model.experts: at least one expert is required")
+            raise ValueError("experts: at least one expert is required")
         self.config = config or MoTConfig()
         names = list(experts)
         first = experts[names[0]].config
@@ -75,30 +76,36 @@ class MoT(nn.Module):
             c = experts[name].config
             for key in ("num_heads", "num_kv_heads", "head_dim", "num_layers"):
                 if getattr(c, key) != getattr(first, key):
-                    raise ValueError(f"model.experts.{name}.config.{key} = {getattr(c, key)} differs from "
+                    raise ValueError(f"experts.{name}.config.{key} = {getattr(c, key)} differs from "
                                      f"{names[0]}'s {getattr(first, key)}; all experts must agree on "
                                      "num_heads, num_kv_heads, head_dim and num_layers")
-        carried = [getattr(experts[n].config, "mrope_section", None) for n in names]
-        half = first.head_dim // 2
-        sections = (self.config.mrope_section or next((c for c in carried if c is not None), None)
-                    or [half - 2 * (half // 3), half // 3, half // 3])
-        for name in names:
-            # An expert that carries rotary settings (a pretrained VLM) must agree with the shared RoPE.
-            c = experts[name].config
-            for key, mine in (("rope_theta", self.config.rope_theta), ("mrope_section", sections)):
-                theirs = getattr(c, key, None)
-                if theirs is not None and _as_list(theirs) != _as_list(mine):
-                    raise ValueError(f"model.experts.{name}.config.{key} = {theirs} differs from "
-                                     f"model.policy.mot.{key} = {mine}; the MoT applies one RoPE to all experts")
         if first.num_heads % first.num_kv_heads:
-            raise ValueError(f"num_heads {first.num_heads} is not a multiple of num_kv_heads {first.num_kv_heads}")
+            raise ValueError(f"experts.{names[0]}.config.num_heads = {first.num_heads} is not a multiple of "
+                             f"num_kv_heads {first.num_kv_heads}")
         self.experts = nn.ModuleDict(experts)
         self.names = names
         self.num_layers = first.num_layers
         self.rules = VisibilityRules.build(names, {n: e.sees for n, e in experts.items()},
                                            {n: e.pattern for n, e in experts.items()})
         self._check_triangular()
-        self.rope = InterleavedMRoPE(first.head_dim, self.config.rope_theta, tuple(sections))
+        rope = self._shared_rope(experts, first.head_dim)
+        self.rope = InterleavedMRoPE(first.head_dim, rope.theta, rope.sections)
+
+    def _shared_rope(self, experts: Mapping[str, ExpertProtocol], head_dim: int) -> RotarySpec:
+        """The one RoPE of every stream: MoTConfig's fields where set, else the owning expert's, else the
+        default; every owner must agree with the result."""
+        owners = {n: e.rope for n, e in experts.items() if e.rope is not None}
+        half = head_dim // 2
+        default = RotarySpec(DEFAULT_ROPE_THETA, (half - 2 * (half // 3), half // 3, half // 3))
+        base = next(iter(owners.values()), default)
+        theta = float(self.config.rope_theta if self.config.rope_theta is not None else base.theta)
+        sections = tuple(self.config.mrope_section or base.sections)
+        for name, spec in owners.items():
+            if (float(spec.theta), tuple(spec.sections)) != (theta, sections):
+                raise ValueError(f"experts.{name}: its RoPE (theta {spec.theta}, mrope_section "
+                                 f"{list(spec.sections)}) differs from the MoT's (theta {theta}, mrope_section "
+                                 f"{list(sections)}); the MoT applies one RoPE to all experts")
+        return RotarySpec(theta, sections)
 
     def _check_triangular(self) -> None:
         # An expert may only see experts listed before it: the mask is then block lower-triangular, so any
@@ -106,8 +113,8 @@ class MoT(nn.Module):
         for qi, q in enumerate(self.names):
             for k in self.experts[q].sees:
                 if self.names.index(k) > qi:
-                    raise ValueError(f"mask rule: expert '{q}' sees '{k}', which comes after it in "
-                                     f"model.experts; list '{k}' before '{q}'")
+                    raise ValueError(f"experts.{q}.config.sees: '{k}' comes after it in experts; list '{k}' "
+                                     f"before '{q}' (an expert may only see experts listed before it)")
 
     def closure(self, needed: set[str]) -> list[str]:
         """Experts that must run for ``needed`` to be computed, in MoT order."""
@@ -122,7 +129,7 @@ class MoT(nn.Module):
         return [n for n in self.names if n in out]
 
     # --- running --------------------------------------------------------------------------------------
-    def forward(self, streams: dict[str, Stream], prefix: KVPrefix | None = None,
+    def forward(self, streams: Mapping[str, Stream], prefix: KVPrefix | None = None,
                 keep_kv: bool = False) -> MoTOutput:
         """Run the experts in ``streams`` jointly over ``prefix``; returns each one's final hidden states."""
         names = [n for n in self.names if n in streams]

@@ -54,11 +54,11 @@ class VisibilityRules:
         for q, targets in sees.items():
             for k in targets:
                 if k not in index:
-                    raise ValueError(f"mask rule: expert '{q}' sees '{k}', which is not configured "
+                    raise ValueError(f"experts.{q}.config.sees: '{q}' sees '{k}', which is not configured "
                                      f"(configured: {', '.join(names)})")
                 if k == q:
-                    raise ValueError(f"mask rule: expert '{q}' lists itself in 'sees'; its own visibility "
-                                     "is set by 'pattern'")
+                    raise ValueError(f"experts.{q}.config.sees: '{q}' lists itself; its own visibility is set "
+                                     "by 'pattern'")
                 table[index[q], index[k]] = True
         codes = torch.tensor([PATTERN_CODES[patterns[n]] for n in names], dtype=torch.long)
         return VisibilityRules(table, codes)

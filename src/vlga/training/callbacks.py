@@ -1,8 +1,6 @@
-"""Stage freezing and EMA as Lightning callbacks: what trains in a stage is data in its YAML."""
+"""EMA of the trainable weights as a Lightning callback (the module supplies it: ``configure_callbacks``)."""
 
 from __future__ import annotations
-
-import fnmatch
 
 import lightning.pytorch as pl
 import torch
@@ -13,35 +11,6 @@ def expert_parameters(pl_module: pl.LightningModule):
     """(name relative to the experts, parameter), e.g. ``geometry.layers.0.mlp.up_proj.weight``."""
     for name, p in pl_module.policy.experts.named_parameters():
         yield name, p
-
-
-def _always_frozen(pl_module: pl.LightningModule) -> tuple[str, ...]:
-    return tuple(f"{n}.{part}." for n, e in pl_module.policy.experts.items() for part in e.frozen_parts)
-
-
-class StageFreezing(Callback):
-    """Train exactly the parameters matching ``trainable`` (fnmatch over ``<expert>.<path>`` names); freeze
-    the rest. Experts' declared ``frozen_parts`` (pretrained feature sources) never train."""
-
-    def __init__(self, trainable: list[str]):
-        self.trainable = list(trainable)
-
-    def apply(self, pl_module: pl.LightningModule) -> None:
-        fixed = _always_frozen(pl_module)
-        hits = dict.fromkeys(self.trainable, 0)
-        for name, p in expert_parameters(pl_module):
-            matched = [pat for pat in self.trainable if fnmatch.fnmatchcase(name, pat)]
-            for pat in matched:
-                hits[pat] += 1
-            p.requires_grad_(bool(matched) and not name.startswith(fixed))
-        unused = [pat for pat, n in hits.items() if n == 0]
-        if unused:
-            experts = ", ".join(pl_module.policy.experts)
-            raise ValueError(f"StageFreezing.trainable: pattern '{unused[0]}' matches no parameter "
-                             f"(experts: {experts}; patterns look like 'geometry.*')")
-
-    def setup(self, trainer: pl.Trainer, pl_module: pl.LightningModule, stage: str) -> None:
-        self.apply(pl_module)
 
 
 class EMA(Callback):

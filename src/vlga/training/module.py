@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -12,36 +13,50 @@ import torch
 
 from vlga.atomic import atomic_write_bytes
 from vlga.checkpoints import CheckpointError, external_prefixes, load_weights
+from vlga.config import from_dict
 from vlga.policy import PolicyConfig, VLGAPolicy
+from vlga.training.callbacks import EMA
 from vlga.training.optim import OptimizerConfig, build_optimizer
+from vlga.training.stage import Stage
 
 EGO_SOURCES = ("gt", "predicted")
 
 
-class VLGAModule(pl.LightningModule):
-    """policy: the expert table (``configs/model/*.yaml``); loss_weights: ``<expert>.<loss>`` -> weight, the
-    stage's objective (geometry: ``geometry.pointmap: 1.0``; joint: ``action.flow: 1.0`` + 0.1 pointmap);
-    init_from: weights to start from (a ``.ckpt``, an exported ``.safetensors`` or a run directory, whose
-    latest ``last.ckpt`` is used); init_strict: False allows keys missing from / unknown to init_from (e.g. a
-    geometry stage starting from a baseline run that had no G), never mis-shaped ones; drop_experts: leave
-    these experts out (stage-level ablations); eval_ego_sources: ego-status protocols of ``vlga test``."""
+@dataclass
+class EMAConfig:
+    """Exponential moving average of the trainable weights (paper App. B: 2e-4, 2,000 warm-up steps)."""
 
-    def __init__(self, policy: PolicyConfig, loss_weights: dict[str, float],
-                 optimizer: OptimizerConfig | None = None, init_from: str | None = None,
-                 init_strict: bool = True, drop_experts: list[str] | None = None,
-                 eval_ego_sources: list[str] | None = None, report_dir: str | None = None):
+    momentum: float = 2e-4
+    warmup_steps: int = 2000
+
+
+class VLGAModule(pl.LightningModule):
+    """policy: the expert table (``configs/model/*.yaml``); stage: the stage's loss weights and trainable
+    patterns, checked together at start-up (:class:`Stage`); ema: the averaged weights evaluation and export
+    use; init_from: weights to start from (a ``.ckpt``, an exported ``.safetensors`` or a run directory,
+    whose latest ``last.ckpt`` is used); init_strict: False allows keys missing from / unknown to init_from
+    (e.g. a geometry stage starting from a baseline run that had no G), never mis-shaped ones;
+    drop_experts: experts of ``policy`` this run leaves out (ablations, e.g. no G); eval_ego_sources:
+    ego-status protocols of ``vlga test``."""
+
+    def __init__(self, policy: PolicyConfig, stage: Stage, optimizer: OptimizerConfig | None = None,
+                 ema: EMAConfig | None = None, init_from: str | None = None, init_strict: bool = True,
+                 drop_experts: list[str] | None = None, eval_ego_sources: list[str] | None = None,
+                 report_dir: str | None = None):
         super().__init__()
         optimizer = optimizer or OptimizerConfig()
-        policy = policy if isinstance(policy, PolicyConfig) else _policy_from_dict(policy)
-        if drop_experts:
-            policy = dataclasses.replace(policy, drop_experts=sorted(set(policy.drop_experts) | set(drop_experts)))
+        ema = ema or EMAConfig()
+        policy = policy if isinstance(policy, PolicyConfig) else from_dict(PolicyConfig, policy, "model.policy")
+        stage = stage if isinstance(stage, Stage) else from_dict(Stage, stage, "model.stage")
         self.save_hyperparameters({
-            "policy": _plain(policy), "loss_weights": dict(loss_weights), "optimizer": _plain(optimizer),
-            "init_from": init_from, "init_strict": init_strict, "drop_experts": None,
+            "policy": _plain(policy), "stage": _plain(stage), "optimizer": _plain(optimizer), "ema": _plain(ema),
+            "init_from": init_from, "init_strict": init_strict, "drop_experts": list(drop_experts or []),
             "eval_ego_sources": eval_ego_sources, "report_dir": report_dir})
-        self.policy = VLGAPolicy(policy)
-        self.loss_weights = dict(loss_weights)
+        self.policy = VLGAPolicy(policy, drop=drop_experts or ())
+        self.stage = stage
+        stage.apply(self.policy)
         self.optimizer_config = optimizer
+        self.ema = EMA(ema.momentum, ema.warmup_steps)
         self.eval_ego_sources = list(eval_ego_sources or EGO_SOURCES)
         for source in self.eval_ego_sources:
             if source not in EGO_SOURCES:
@@ -51,6 +66,10 @@ class VLGAModule(pl.LightningModule):
         self._metrics = None
         self._predictions: list[dict[str, Any]] = []
         self.init_from, self.init_strict = init_from, init_strict
+
+    def configure_callbacks(self) -> list[pl.Callback]:
+        """The callbacks every stage shares; one instance per module, so fit, test and resume share its state."""
+        return [self.ema]
 
     # --- data statistics ------------------------------------------------------------------------------
     def setup(self, stage: str) -> None:
@@ -67,7 +86,7 @@ class VLGAModule(pl.LightningModule):
 
     # --- training -----------------------------------------------------------------------------------
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> torch.Tensor:
-        total, parts = self.policy.losses(batch, self.loss_weights)
+        total, parts = self.policy.losses(batch, self.stage.active)
         bs = batch["images"].shape[0]
         self.log("train/loss", total, prog_bar=True, batch_size=bs)
         for k, v in parts.items():
@@ -75,7 +94,7 @@ class VLGAModule(pl.LightningModule):
         return total
 
     def validation_step(self, batch: dict[str, Any], batch_idx: int) -> None:
-        total, parts = self.policy.losses(batch, self.loss_weights)
+        total, parts = self.policy.losses(batch, self.stage.active)
         bs = batch["images"].shape[0]
         self.log("val/loss", total, prog_bar=True, batch_size=bs, sync_dist=True)
         for k, v in parts.items():
@@ -182,9 +201,3 @@ def _plain(obj: Any) -> Any:
     if isinstance(obj, (list, tuple)):
         return [_plain(v) for v in obj]
     return obj
-
-
-def _policy_from_dict(d: dict[str, Any]) -> PolicyConfig:
-    from vlga.config import from_dict
-
-    return from_dict(PolicyConfig, d, "model.policy")

@@ -34,7 +34,7 @@ def build_optimizer(module: nn.Module, cfg: OptimizerConfig, total_steps: int):
     """Frozen parameters are not handed to AdamW, so they never get optimizer state."""
     params = [p for p in module.parameters() if p.requires_grad]
     if not params:
-        raise ValueError("no trainable parameters: check the StageFreezing callback's 'trainable' patterns")
+        raise ValueError("no trainable parameters: check model.stage.trainable")
     opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay, betas=tuple(cfg.betas))
     sched = torch.optim.lr_scheduler.LambdaLR(opt, cosine_with_warmup(cfg.warmup_steps, total_steps, cfg.min_lr_ratio))
     return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}

@@ -14,7 +14,6 @@ import torch
 
 from vlga.backbones.dvgt2 import DVGT2, DVGT2Config
 from vlga.backbones.dvgt2.loader import IGNORED_PREFIXES, map_key
-from vlga.config import from_dict
 
 LAYOUT = json.loads((Path(__file__).parent / "data" / "dvgt2_published_layout.json").read_text())
 
@@ -56,10 +55,3 @@ def test_full_preset_token_counts_at_544x960():
     patches = model.patch_embed(images[0, 0])
     assert patches.shape == (6, 2040, 1024)
 
-
-def test_yaml_config_equals_full_preset():
-    # PyYAML arrives with lightning; it is not a direct dependency of vlga.
-    import yaml
-    path = Path(__file__).parents[3] / "configs" / "model" / "dvgt2_full.yaml"
-    config = from_dict(DVGT2Config, yaml.safe_load(path.read_text()), "dvgt2")
-    assert config == DVGT2Config.preset("full")

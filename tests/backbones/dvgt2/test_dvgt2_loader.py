@@ -6,7 +6,8 @@ import pytest
 import torch
 from safetensors.torch import save_file
 
-from vlga.backbones.dvgt2 import DVGT2, CheckpointError, DVGT2Config, load_dvgt2
+from vlga.backbones.dvgt2 import DVGT2, DVGT2Config, load_dvgt2
+from vlga.weights import CheckpointError
 
 TINY = DVGT2Config.preset("tiny")
 
@@ -89,7 +90,7 @@ def test_misshaped_tensor_is_named(model, tmp_path):
     with pytest.raises(CheckpointError) as err:
         load_dvgt2(path, TINY)
     key = "'patch_embed.blocks.0.attn.qkv.weight'"
-    _assert_one_line(err, str(path), "1 mis-shaped", key, "file (96, 16)", "model (96, 32)")
+    _assert_one_line(err, str(path), "1 mis-shaped", key, "is [96, 16]", "expects [96, 32]")
 
 
 def test_non_strict_tolerates_missing_and_extra_but_not_shapes(model, tmp_path):

@@ -49,6 +49,12 @@ def test_feature_layers_concatenate_in_order():
     torch.testing.assert_close(out[..., 96:], last(images))
 
 
+@torch.no_grad()
+def test_views_without_a_time_axis_are_one_frame():
+    model, images = _tiny(), _images()[:, :1]
+    torch.testing.assert_close(model(images[:, 0]), model(images)[:, 0], rtol=0, atol=0)
+
+
 @pytest.mark.parametrize("size", [(30, 48), (32, 40)])
 def test_size_not_multiple_of_patch_raises(size):
     with pytest.raises(ValueError, match=f"{size[0]}x{size[1]}.*patch size 16"):
@@ -57,7 +63,9 @@ def test_size_not_multiple_of_patch_raises(size):
 
 def test_bad_layout_and_dtype_raise():
     with pytest.raises(ValueError, match=r"\(B, T, V, 3, H, W\)"):
-        _tiny()(torch.rand(2, 3, 3, 32, 48))
+        _tiny()(torch.rand(3, 3, 32, 48))
+    with pytest.raises(ValueError, match=r"\(B, T, V, 3, H, W\)"):
+        _tiny()(torch.rand(2, 2, 4, 32, 48))
     with pytest.raises(ValueError, match="float"):
         _tiny()((_images() * 255).to(torch.uint8))
 

@@ -8,10 +8,11 @@ import pytest
 import torch
 from safetensors.torch import load_file, save_file
 
-from vlga.backbones.qwen3_vl import QWEN3_VL_PRESETS, CheckpointError, load_qwen3_vl
+from vlga.backbones.qwen3_vl import QWEN3_VL_PRESETS
 from vlga.backbones.qwen3_vl.checkpoint import expert_fields, load_weights, shard_files
 from vlga.config import from_dict
-from vlga.experts.understanding import UnderstandingExpert
+from vlga.experts.understanding import UnderstandingExpert, load_qwen3_vl
+from vlga.weights import CheckpointError
 
 
 def single_file_copy(directory, tmp_path, edit):
@@ -138,7 +139,7 @@ PUBLISHED_2B_CONFIG = {
 def test_published_2b_config_reads_as_the_2b_preset(tmp_path):
     (tmp_path / "config.json").write_text(json.dumps(PUBLISHED_2B_CONFIG))
     config = UnderstandingExpert.Config
-    assert from_dict(config, expert_fields(tmp_path), "2b") == from_dict(config, QWEN3_VL_PRESETS["2b"], "2b")
+    assert from_dict(config, expert_fields(tmp_path), "2b") == from_dict(config, QWEN3_VL_PRESETS["qwen3_vl_2b"], "2b")
 
 
 def test_missing_vision_tensor_is_named_as_in_the_checkpoint(reference, tmp_path):

@@ -1,17 +1,16 @@
 """The 2B / 8B presets are the published Qwen3-VL architectures (counted on the meta device, no memory)."""
 
-from pathlib import Path
-
 import pytest
 import torch
 
-from vlga.backbones.qwen3_vl import QWEN3_VL_PRESETS, demo_tokenizer, patchify
-from vlga.backbones.qwen3_vl.prompt import DrivingPrompt
+from vlga.backbones.qwen3_vl import QWEN3_VL_PRESETS, patchify
 from vlga.config import from_dict
 from vlga.experts.understanding import UnderstandingExpert
+from vlga.text.prompt import DrivingPrompt
+from vlga.text.tokenizer import demo_tokenizer
 
 # Parameter totals of Qwen/Qwen3-VL-2B-Instruct and Qwen/Qwen3-VL-8B-Instruct (safetensors metadata).
-PUBLISHED = {"2b": 2_127_532_032, "8b": 8_767_123_696}
+PUBLISHED = {"qwen3_vl_2b": 2_127_532_032, "qwen3_vl_8b": 8_767_123_696}
 
 
 def build_on_meta(name):
@@ -41,16 +40,5 @@ def test_six_views_at_544x960_give_510_vision_tokens_each(name):
 
 
 def test_tiny_preset_fits_the_demo_tokenizer():
-    assert demo_tokenizer().get_vocab_size(with_added_tokens=True) <= QWEN3_VL_PRESETS["tiny"]["vocab_size"]
-
-
-def test_config_defaults_are_the_tiny_preset():
-    tiny = from_dict(UnderstandingExpert.Config, QWEN3_VL_PRESETS["tiny"], "tiny")
-    assert tiny == UnderstandingExpert.Config()
-
-
-@pytest.mark.parametrize("name", sorted(QWEN3_VL_PRESETS))
-def test_yaml_preset_files_equal_the_presets(name):
-    import yaml
-    path = Path(__file__).parents[3] / "configs" / "model" / f"qwen3_vl_{name}.yaml"
-    assert yaml.safe_load(path.read_text()) == QWEN3_VL_PRESETS[name]
+    tiny = from_dict(UnderstandingExpert.Config, QWEN3_VL_PRESETS["qwen3_vl_tiny"], "tiny")
+    assert demo_tokenizer().get_vocab_size(with_added_tokens=True) <= tiny.vocab_size

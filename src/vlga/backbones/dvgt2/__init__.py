@@ -1,7 +1,6 @@
-"""DVGT-2 geometry backbone (frozen feature source of VLGA's geometry expert)."""
+"""DVGT-2 geometry backbone (frozen feature source of VLGA's geometry expert; registered as ``dvgt2``)."""
 
-from vlga.backbones.dvgt2.config import DINOv3Config, DVGT2Config
-from vlga.backbones.dvgt2.loader import CheckpointError, load_dvgt2
-from vlga.backbones.dvgt2.model import DVGT2
+from vlga.backbones.dvgt2.config import DVGT2_PRESETS, DINOv3Config, DVGT2Config
+from vlga.backbones.dvgt2.model import DVGT2, load_dvgt2
 
-__all__ = ["CheckpointError", "DINOv3Config", "DVGT2", "DVGT2Config", "load_dvgt2"]
+__all__ = ["DINOv3Config", "DVGT2", "DVGT2Config", "DVGT2_PRESETS", "load_dvgt2"]

@@ -7,7 +7,7 @@ from einops import rearrange
 from torch import Tensor, nn
 
 from vlga.backbones.dvgt2.layers import LayerScale, Mlp
-from vlga.mot.rope import apply_rope
+from vlga.nn.rope import apply_rope
 
 
 class AggregatorAttention(nn.Module):

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from vlga.config import from_dict
+
 
 @dataclass
 class DINOv3Config:
@@ -19,7 +21,7 @@ class DINOv3Config:
 
 @dataclass
 class DVGT2Config:
-    """Aggregator sizes; defaults are the published DVGT-2 (``preset("full")``)."""
+    """Aggregator sizes; defaults are the published DVGT-2 (preset "full")."""
 
     embed_dim: int = 1024
     depth: int = 24
@@ -74,15 +76,16 @@ class DVGT2Config:
 
     @classmethod
     def preset(cls, name: str) -> DVGT2Config:
-        """"full" = published DVGT-2 (ViT-L/16 encoder, 24 x 3 aggregator blocks); "tiny" = CPU test size."""
-        if name == "full":
-            return cls()
-        if name == "tiny":
-            return cls(
-                embed_dim=32,
-                depth=2,
-                num_heads=2,
-                rope_sections=(4, 2, 2),
-                encoder=DINOv3Config(depth=2, num_heads=2),
-            )
-        raise ValueError(f"DVGT2Config.preset: unknown preset '{name}' (valid: full, tiny)")
+        """A named size from :data:`DVGT2_PRESETS`."""
+        if name not in DVGT2_PRESETS:
+            raise ValueError(f"DVGT2Config.preset: unknown preset '{name}' (valid: {', '.join(DVGT2_PRESETS)})")
+        return from_dict(cls, DVGT2_PRESETS[name], f"dvgt2 preset '{name}'")
+
+
+#: Named DVGT2Config blocks (``backbone: {type: dvgt2, config: {preset: ...}}``): "full" is the published
+#: DVGT-2 (ViT-L/16 encoder, 24 x 3 aggregator blocks; the config defaults), "tiny" the CPU test size.
+DVGT2_PRESETS: dict[str, dict] = {
+    "full": {},
+    "tiny": {"embed_dim": 32, "depth": 2, "num_heads": 2, "rope_sections": [4, 2, 2],
+             "encoder": {"depth": 2, "num_heads": 2}},
+}

@@ -13,15 +13,20 @@ reproduced: no KV-cache streaming, no gradient checkpointing, no DINOv3 training
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import torch
 from einops import rearrange, repeat
 from torch import Tensor, nn
 
+from vlga import weights
+from vlga.backbones.base import GeometryBackbone
 from vlga.backbones.dvgt2.block import AggregatorBlock
-from vlga.backbones.dvgt2.config import DVGT2Config
+from vlga.backbones.dvgt2.config import DVGT2_PRESETS, DVGT2Config
 from vlga.backbones.dvgt2.encoder import DINOv3Encoder
+from vlga.backbones.dvgt2.loader import map_state_dict, read_state_dict
 from vlga.backbones.dvgt2.positions import block_causal_mask, mrope_position_ids
-from vlga.mot.rope import InterleavedMRoPE
+from vlga.nn.rope import InterleavedMRoPE
 
 # Token grouping of the three passes, from the (b t v) p layout every pass starts and ends in.
 INTRA_VIEW = "(b t v) p d"
@@ -29,8 +34,31 @@ CROSS_VIEW = "(b t) (v p) d"
 CROSS_FRAME = "(b v) (t p) d"
 
 
-class DVGT2(nn.Module):
-    """images (B, T, V, 3, H, W) in [0, 1] -> per-patch features (B, T, V, H/ps, W/ps, feature_dim)."""
+class DVGT2(GeometryBackbone):
+    """images (B, V, 3, H, W) or (B, T, V, 3, H, W) in [0, 1] -> per-patch features (B, [T,] V, H/ps, W/ps,
+    feature_dim); the built-in geometry backbone ``dvgt2``."""
+
+    Config = DVGT2Config
+    presets = DVGT2_PRESETS
+
+    @classmethod
+    def from_file(cls, config: DVGT2Config, path: str | Path, strict: bool = True) -> DVGT2:
+        """The published release (or a state dict of this module) on CPU in eval mode, by the key map of
+        :mod:`vlga.backbones.dvgt2.loader`. ``strict=False`` tolerates missing and unexpected keys (missing
+        ones keep their random init); a shape mismatch always fails."""
+        path = Path(path)
+        mapped = map_state_dict(read_state_dict(path), path)
+        # Build without initialising 1.2 B parameters that the checkpoint overwrites anyway.
+        with torch.device("meta"):
+            model = cls(config)
+        expected = {k: weights.TensorInfo.of(v) for k, v in model.state_dict().items()}
+        weights.check({k: weights.TensorInfo.of(v) for k, v in mapped.items()}, expected, str(path), strict=strict)
+        model.to_empty(device="cpu")
+        if not strict:  # missing tensors keep a fresh initialisation, unexpected ones are dropped
+            mapped = {**cls(config).state_dict(), **{k: v for k, v in mapped.items() if k in expected}}
+        weights.load(model, mapped, str(path))
+        model.reset_buffers()
+        return model.eval()
 
     def __init__(self, config: DVGT2Config):
         super().__init__()
@@ -55,7 +83,10 @@ class DVGT2(nn.Module):
         self.register_buffer("image_std", torch.tensor(c.image_std).view(3, 1, 1), persistent=False)
 
     def forward(self, images: Tensor) -> Tensor:
-        """images (B, T, V, 3, H, W) float in [0, 1] -> features (B, T, V, H/ps, W/ps, feature_dim)."""
+        """images (B, [T,] V, 3, H, W) float in [0, 1] -> features (B, [T,] V, H/ps, W/ps, feature_dim);
+        without a time axis the views are one frame."""
+        if images.ndim == 5:
+            return self.forward(images[:, None])[:, 0]
         b, t, v, h, w = self._grid(images)
         c = self.config
         x = (images - self.image_mean) / self.image_std
@@ -94,7 +125,8 @@ class DVGT2(nn.Module):
     def _grid(self, images: Tensor) -> tuple[int, int, int, int, int]:
         """-> (B, T, V, H/ps, W/ps); raises unless float (B, T, V, 3, H, W) with H, W multiples of ps."""
         if images.ndim != 6 or images.shape[3] != 3:
-            raise ValueError(f"DVGT2: expected images (B, T, V, 3, H, W), got shape {tuple(images.shape)}")
+            raise ValueError(f"DVGT2: expected images (B, V, 3, H, W) or (B, T, V, 3, H, W), got shape "
+                             f"{tuple(images.shape)}")
         if not images.is_floating_point():
             raise ValueError(f"DVGT2: expected float images in [0, 1], got {images.dtype}")
         b, t, v, _, height, width = images.shape
@@ -102,3 +134,8 @@ class DVGT2(nn.Module):
         if height % ps or width % ps:
             raise ValueError(f"DVGT2: image size {height}x{width} (HxW) is not a multiple of patch size {ps}")
         return b, t, v, height // ps, width // ps
+
+
+def load_dvgt2(checkpoint_path: str | Path, config: DVGT2Config | None = None, strict: bool = True) -> DVGT2:
+    """``DVGT2(config or the full preset)`` with the checkpoint's backbone weights (see ``DVGT2.from_file``)."""
+    return DVGT2.from_file(config or DVGT2Config.preset("full"), checkpoint_path, strict)

@@ -6,16 +6,20 @@ import json
 from pathlib import Path
 from typing import Any
 
+import torch
 from safetensors import safe_open
 from tokenizers import Tokenizer
 from torch import nn
 
+from vlga import weights
+from vlga.weights import CheckpointError, TensorInfo
+
 # Checkpoint key prefix -> module key prefix; the text decoder's layers are the expert's own ``layers``.
 _PREFIXES = (("model.language_model.", ""), ("model.visual.", "visual."), ("lm_head.", "lm_head."))
-
-
-class CheckpointError(ValueError):
-    """A checkpoint directory is unusable; the message names the file or tensor."""
+# safetensors header dtype names.
+_DTYPES = {"F64": torch.float64, "F32": torch.float32, "F16": torch.float16, "BF16": torch.bfloat16,
+           "I64": torch.int64, "I32": torch.int32, "I16": torch.int16, "I8": torch.int8, "U8": torch.uint8,
+           "BOOL": torch.bool}
 
 
 def read_hf_config(directory: str | Path) -> dict[str, Any]:
@@ -105,36 +109,26 @@ def _checkpoint_key(name: str) -> str:
 
 def load_weights(module: nn.Module, directory: str | Path, strict: bool = True,
                  ignore: tuple[str, ...] = ()) -> None:
-    """Assign every parameter of ``module`` from the checkpoint, one shard in memory at a time.
+    """Assign every parameter of ``module`` from the checkpoint, one shard in memory at a time, keeping the
+    stored dtype (bf16 for the published weights).
 
-    All names and shapes are checked first (from the shard headers, no tensor read): missing or mis-shaped
-    tensors always fail; unexpected ones fail when ``strict``; checkpoint keys in ``ignore`` are skipped.
+    Names, shapes and dtype kinds are checked first by :func:`vlga.weights.check`, from the shard headers
+    (no tensor read), with keys named as in the checkpoint; ``strict=False`` tolerates unexpected (and
+    missing) tensors; checkpoint keys in ``ignore`` are skipped.
     """
-    expected = {name: tuple(p.shape) for name, p in module.named_parameters()}
+    expected = {_checkpoint_key(name): TensorInfo.of(p) for name, p in module.named_parameters()}
     files = shard_files(directory)
-    found: dict[str, tuple[str, tuple[int, ...], Path]] = {}
+    found: dict[str, TensorInfo] = {}
+    source: dict[str, Path] = {}
     for file in files:
         with safe_open(str(file), framework="pt") as f:
             for key in (k for k in f.keys() if k not in ignore):
-                shape = tuple(f.get_slice(key).get_shape())
-                found[_module_key(key) or f"<unmapped>{key}"] = (key, shape, file)
-    missing = [n for n in expected if n not in found]
-    unexpected = [v[0] for n, v in found.items() if n not in expected]
-    misshaped = [(v[0], v[1], expected[n]) for n, v in found.items() if n in expected and v[1] != expected[n]]
-    problems = []
-    if missing:
-        problems.append(f"{len(missing)} missing (first: '{_checkpoint_key(missing[0])}')")
-    if misshaped:
-        key, got, want = misshaped[0]
-        problems.append(f"{len(misshaped)} mis-shaped (first: '{key}' is {list(got)}, the model expects "
-                        f"{list(want)})")
-    if unexpected and strict:
-        problems.append(f"{len(unexpected)} unexpected (first: '{unexpected[0]}')")
-    if problems:
-        raise CheckpointError(f"checkpoint {directory}: " + "; ".join(problems))
+                info = f.get_slice(key)
+                found[key] = TensorInfo(tuple(info.get_shape()), _DTYPES.get(info.get_dtype(), torch.float32))
+                source[key] = file
+    weights.check(found, expected, f"checkpoint {directory}", strict=strict)
     for file in files:
         with safe_open(str(file), framework="pt") as f:
-            state = {n: f.get_tensor(key) for n, (key, _, src) in found.items()
-                     if src == file and n in expected}
+            state = {_module_key(key): f.get_tensor(key) for key in found if source[key] == file and key in expected}
         module.load_state_dict(state, strict=False, assign=True)
         del state

@@ -9,7 +9,7 @@ from einops import rearrange
 from torch import Tensor, nn
 
 from vlga.backbones.qwen3_vl.config import Qwen3VLVisionConfig
-from vlga.mot.rope import rotate_half
+from vlga.nn.rope import rotate_half
 
 _ACTIVATIONS = {"gelu_pytorch_tanh": "tanh", "gelu": "none"}
 

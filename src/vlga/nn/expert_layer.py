@@ -1,24 +1,12 @@
-"""Per-expert transformer pieces, named as in Qwen3 checkpoints so a VLM's decoder layers load directly."""
+"""One expert's share of a MoT layer, named as in Qwen3 checkpoints so a VLM's decoder layers load directly."""
 
 from __future__ import annotations
 
-import torch
 import torch.nn.functional as F
 from einops import rearrange
 from torch import Tensor, nn
 
-
-class RMSNorm(nn.Module):
-    def __init__(self, dim: int, eps: float = 1e-6):
-        super().__init__()
-        self.weight = nn.Parameter(torch.ones(dim))
-        self.eps = eps
-
-    def forward(self, x: Tensor) -> Tensor:
-        dtype = x.dtype
-        x = x.to(torch.float32)
-        x = x * torch.rsqrt(x.pow(2).mean(-1, keepdim=True) + self.eps)
-        return self.weight * x.to(dtype)
+from vlga.nn.norm import RMSNorm
 
 
 class SwiGLU(nn.Module):

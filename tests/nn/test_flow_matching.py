@@ -1,8 +1,8 @@
 import pytest
 import torch
 
-from vlga.heads.flow_matching import euler_sample, interpolate, masked_mse, sample_time, velocity_target
-from vlga.heads.time_embedding import sinusoidal_time_embedding
+from vlga.nn.flow_matching import euler_sample, interpolate, masked_mse, sample_time, velocity_target
+from vlga.nn.time_embedding import sinusoidal_time_embedding
 
 
 def test_interpolant_endpoints_and_target_is_its_time_derivative():

@@ -4,9 +4,9 @@ import pytest
 import torch
 
 from vlga.heads.detection import box_residual
-from vlga.heads.focal_loss import focal_class_cost, sigmoid_focal_loss
-from vlga.heads.matching import hungarian_match
-from vlga.heads.set_loss import set_loss
+from vlga.nn.focal_loss import focal_class_cost, sigmoid_focal_loss
+from vlga.nn.matching import hungarian_match
+from vlga.nn.set_loss import set_loss
 
 
 def test_hungarian_picks_the_obvious_assignment():

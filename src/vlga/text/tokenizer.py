@@ -7,7 +7,7 @@ from pathlib import Path
 
 from tokenizers import Tokenizer, decoders, models, pre_tokenizers, trainers
 
-from vlga.backbones.qwen3_vl.prompt import COMMAND_TEXT, SYSTEM_PROMPT, USER_PROMPT, VIEW_TOKENS, format_past
+from vlga.text.prompt import COMMAND_TEXT, SYSTEM_PROMPT, USER_PROMPT, VIEW_TOKENS, format_past
 
 QWEN_SPECIAL_TOKENS = (
     "<|endoftext|>", "<|im_start|>", "<|im_end|>", "<|object_ref_start|>", "<|object_ref_end|>",

@@ -2,10 +2,9 @@
 
 import pytest
 
-from vlga.backbones.qwen3_vl import demo_tokenizer
-from vlga.backbones.qwen3_vl.prompt import COMMAND_TEXT, VIEW_TOKENS, DrivingPrompt, format_past
-from vlga.backbones.qwen3_vl.rope_index import mrope_positions
-from vlga.backbones.qwen3_vl.tokenizer import _demo_json
+from vlga.text.prompt import COMMAND_TEXT, VIEW_TOKENS, DrivingPrompt, format_past
+from vlga.text.rope_index import mrope_positions
+from vlga.text.tokenizer import _demo_json, demo_tokenizer
 
 
 def test_text_then_image_then_text_positions():

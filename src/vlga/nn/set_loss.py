@@ -7,8 +7,8 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
-from vlga.heads.focal_loss import focal_class_cost, sigmoid_focal_loss
-from vlga.heads.matching import hungarian_match
+from vlga.nn.focal_loss import focal_class_cost, sigmoid_focal_loss
+from vlga.nn.matching import hungarian_match
 
 # (pred, gt) -> element-wise |pred − gt|; broadcast (Q, 1, K) × (1, M, K) for costs, (N, K) × (N, K) pairs
 Residual = Callable[[Tensor, Tensor], Tensor]

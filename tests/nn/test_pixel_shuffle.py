@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from vlga.heads.pixel_shuffle import shuffle_grid, unshuffle_grid
+from vlga.nn.pixel_shuffle import shuffle_grid, unshuffle_grid
 
 
 def test_round_trip_both_ways():
