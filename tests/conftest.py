@@ -1,4 +1,5 @@
 import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -7,6 +8,33 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
 torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
+
+from plugin_fixture import PLUGIN_FIXTURE  # noqa: E402 - tests/ is on the path from the line above
+
+
+@pytest.fixture(scope="session")
+def installed_plugin(tmp_path_factory):
+    """A real `pip install` of the fixture package into a private target directory."""
+    target = tmp_path_factory.mktemp("plugin_site")
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
+                    "--no-index", "--target", str(target), str(PLUGIN_FIXTURE)], check=True)
+    return target
+
+
+@pytest.fixture
+def site(tmp_path, monkeypatch):
+    """A site directory on sys.path for this test, where :func:`write_dist` fakes installed distributions."""
+    path = tmp_path / "site"
+    path.mkdir()
+    monkeypatch.syspath_prepend(str(path))
+    return path
+
+
+@pytest.fixture
+def with_plugin(installed_plugin, monkeypatch):
+    """The fixture package importable and its entry points registered, for this test only."""
+    monkeypatch.syspath_prepend(str(installed_plugin))
+    return installed_plugin
 
 
 @pytest.fixture(autouse=True)

@@ -1,39 +1,12 @@
 """The registry resolves through real entry-point metadata: a pip-installed plugin, conflicts, failures."""
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from plugin_fixture import write_dist
 from vlga import experts
 from vlga.experts import ExpertRegistryError
-
-FIXTURE = Path(__file__).parents[1] / "fixtures" / "vlga_plugin_demo"
-
-
-def write_dist(site: Path, name: str, entry_points: str) -> None:
-    info = site / f"{name.replace('-', '_')}-0.1.dist-info"
-    info.mkdir(parents=True)
-    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 0.1\n")
-    (info / "entry_points.txt").write_text(entry_points)
-
-
-@pytest.fixture
-def site(tmp_path, monkeypatch):
-    path = tmp_path / "site"
-    path.mkdir()
-    monkeypatch.syspath_prepend(str(path))
-    return path
-
-
-@pytest.fixture(scope="session")
-def installed_plugin(tmp_path_factory):
-    """A real `pip install` of the fixture package into a private target directory."""
-    target = tmp_path_factory.mktemp("plugin_site")
-    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
-                    "--no-index", "--target", str(target), str(FIXTURE)], check=True)
-    return target
 
 
 def test_builtins_are_discovered_from_metadata_without_import():
@@ -51,8 +24,7 @@ def test_unknown_name_lists_available_and_how_to_register():
     assert "\n" not in msg
 
 
-def test_pip_installed_plugin_registers_and_builds(installed_plugin, monkeypatch):
-    monkeypatch.syspath_prepend(str(installed_plugin))
+def test_pip_installed_plugin_registers_and_builds(with_plugin):
     entry = {e.name: e for e in experts.available()}["route_memory"]
     assert entry.origin == "vlga-plugin-demo"
     cls = experts.get("route_memory")
@@ -86,13 +58,12 @@ def test_bad_config_key_is_named():
         experts.build("act", "action", {"hiden_size": 3})
 
 
-def test_yaml_config_uses_the_installed_plugin(installed_plugin, monkeypatch, tmp_path):
+def test_yaml_config_uses_the_installed_plugin(with_plugin, tmp_path):
     import torch
     import yaml
 
     from vlga.policy import VLGAPolicy, load_policy_config
 
-    monkeypatch.syspath_prepend(str(installed_plugin))
     tiny = yaml.safe_load((Path(__file__).parents[2] / "configs/model/tiny.yaml").read_text())
     heads = {k: tiny["experts"]["action"]["config"][k] for k in ("num_layers", "num_heads", "num_kv_heads", "head_dim")}
     tiny["experts"] = {

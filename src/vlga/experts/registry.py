@@ -31,5 +31,5 @@ def build(name: str, type_name: str, config: Mapping[str, Any] | None,
         return cls(cfg)
     except ConfigError as exc:  # raised by the expert about a key of its own block: "config.<key>: ..."
         raise ConfigError(f"{path}.{exc}") from exc
-    except (ValueError, TypeError) as exc:
+    except (ValueError, TypeError, RegistryError) as exc:  # e.g. an unknown backbone it names
         raise ConfigError(f"{path}: {exc}") from exc

@@ -39,7 +39,8 @@ class DINOv3Encoder(nn.Module):
         self.cls_token = nn.Parameter(torch.randn(1, 1, dim) * 0.02)
         self.storage_tokens = nn.Parameter(torch.randn(1, enc.num_storage_tokens, dim) * 0.02)
         # Only used by DINOv3's masked-image pre-training; held so the published state dict loads strictly.
-        self.mask_token = nn.Parameter(torch.zeros(1, dim))
+        # Nothing reads it here, so it could never get a gradient: not trainable.
+        self.mask_token = nn.Parameter(torch.zeros(1, dim), requires_grad=False)
         self.patch_embed = PatchEmbed(dim, config.patch_size)
         self.rope_embed = AxialRoPE2D(dim // enc.num_heads, enc.rope_base)
         self.blocks = nn.ModuleList(
