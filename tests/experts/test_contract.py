@@ -1,32 +1,47 @@
-"""Every registered expert, built-in or plugin, honours the Expert contract (timm-style parametrised test)."""
+"""Every registered expert, built-in or plugin, honours the Expert contract (timm-style parametrised test):
+its interface, forward alone, masks, gradient checkpointing, a gradient for every trainable parameter,
+loss keys, generate(), a state-dict round trip and example_batch."""
 
 import dataclasses
 
 import pytest
 import torch
+from safetensors.torch import save_file
 
+from plugin_fixture import PLUGIN_NAMES
 from toy import toy
-from vlga import experts
+from vlga import experts, weights
 from vlga.experts import Expert, ExpertConfig
 from vlga.mot import MoT, MoTConfig
 
-NAMES = sorted({e.name for e in experts.available()})
+PLUGINS = PLUGIN_NAMES["vlga.experts"]
+NAMES = sorted({e.name for e in experts.available()} | set(PLUGINS))
 
 
-def mot_config(expert):
-    """The shared RoPE must agree with an expert that carries its own (a pretrained VLM)."""
-    return MoTConfig(rope_theta=getattr(expert.config, "rope_theta", 1e4),
-                     mrope_section=getattr(expert.config, "mrope_section", None))
+@pytest.fixture(params=NAMES)
+def name(request):
+    """A registered expert's name; a plugin's is registered (pip-installed fixture package) for the test."""
+    if request.param in PLUGINS:
+        request.getfixturevalue("with_plugin")
+    return request.param
 
 
-def build_alone(name):
+def build_alone(name, seed=0):
+    torch.manual_seed(seed)
     cls = experts.get(name)
     cfg = cls.Config()
     cfg.sees = []
     return cls(cfg)
 
 
-@pytest.mark.parametrize("name", NAMES)
+def run_alone(expert, batch, seed=7):
+    """embed -> MoT of this expert alone -> read; the expert's own randomness (flow time, noise) seeded."""
+    torch.manual_seed(seed)
+    stream = expert.embed(batch, {})
+    hidden = MoT({"x": expert}).forward({"x": stream}).hidden["x"]
+    return stream, expert.read(hidden, stream, batch)
+
+
 def test_declares_the_interface(name):
     cls = experts.get(name)
     assert issubclass(cls, Expert)
@@ -34,18 +49,17 @@ def test_declares_the_interface(name):
     assert cls.position_rule in ("own", "continue")
     expert = build_alone(name)
     modules = dict(expert.named_modules())
-    for part in expert.frozen_parts + expert.training_only_parts:
+    for part in expert.frozen_parts + expert.training_only_parts + tuple(expert.external_weights()):
         assert part in modules, f"{name} declares part '{part}' it does not have"
     assert isinstance(expert.loss_names, tuple)
 
 
-@pytest.mark.parametrize("name", NAMES)
 def test_forwards_alone_and_is_unaffected_by_a_later_expert(name):
     expert = build_alone(name)
     cfg = expert.config
     observer = toy("zz_observer", sees=[name], hidden=16, layers=cfg.num_layers, num_heads=cfg.num_heads,
                    num_kv_heads=cfg.num_kv_heads, head_dim=cfg.head_dim)
-    mot = MoT({name: expert, "observer": observer}, mot_config(expert))
+    mot = MoT({name: expert, "observer": observer}, MoTConfig())
     g = torch.Generator().manual_seed(0)
     batch = expert.example_batch(2, g)
     batch["zz_observer"] = torch.randn(2, 3, 8, generator=g)
@@ -64,10 +78,9 @@ def test_forwards_alone_and_is_unaffected_by_a_later_expert(name):
     assert not torch.allclose(out2["observer"], out["observer"])
 
 
-@pytest.mark.parametrize("name", NAMES)
 def test_gradient_checkpointing_changes_nothing(name):
     expert = build_alone(name)
-    mot = MoT({name: expert}, mot_config(expert))
+    mot = MoT({name: expert}, MoTConfig())
     batch = expert.example_batch(2, torch.Generator().manual_seed(1))
     expert.eval()
     with torch.no_grad():
@@ -82,3 +95,60 @@ def test_gradient_checkpointing_changes_nothing(name):
     for a, b in zip(grads, grads2):
         if a is not None:
             torch.testing.assert_close(a, b)
+
+
+def test_losses_are_declared_finite_scalars_and_every_trainable_parameter_gets_a_gradient(name):
+    expert = build_alone(name).train()
+    batch = expert.example_batch(2, torch.Generator().manual_seed(2))
+    stream, outputs = run_alone(expert, batch)
+    losses = expert.loss(outputs, stream, batch)
+    assert set(losses) <= set(expert.loss_names), f"{name}: undeclared losses {set(losses) - set(expert.loss_names)}"
+    for key, value in losses.items():
+        assert value.ndim == 0 and torch.isfinite(value), f"{name}.{key} = {value}"
+    # Losses plus every read-out: a parameter that neither reaches stalls DDP once it is trainable.
+    objective = sum(losses.values()) + sum(v.float().mean() for v in outputs.values() if v.is_floating_point())
+    objective.backward()
+    starved = [n for n, p in expert.named_parameters() if p.requires_grad and p.grad is None]
+    assert not starved, f"{name}: trainable parameters without a gradient: {starved[:5]} ({len(starved)} in all)"
+
+
+def test_generate_where_implemented_gives_finite_outputs(name):
+    expert = build_alone(name).eval()
+    batch = expert.example_batch(2, torch.Generator().manual_seed(3))
+    mot = MoT({name: expert}, MoTConfig())
+    steps = []
+
+    def step(overrides):
+        steps.append(sorted(overrides))
+        merged = {**batch, **overrides}
+        stream = expert.embed(merged, {})
+        return expert.read(mot({name: stream}).hidden[name], stream, merged)
+
+    with torch.no_grad():
+        generated = expert.generate(step, batch, {})
+    if generated is None:
+        assert not steps, f"{name}: generate() ran steps but returned None"
+        return
+    assert steps and generated and all(torch.is_tensor(v) and torch.isfinite(v).all() for v in generated.values())
+    assert all(v.shape[0] == 2 for v in generated.values())
+
+
+def test_state_dict_round_trips_through_the_strict_loader(name, tmp_path):
+    source, fresh = build_alone(name, seed=0).eval(), build_alone(name, seed=1).eval()
+    path = tmp_path / f"{name}.safetensors"
+    save_file({k: v.contiguous() for k, v in source.state_dict().items()}, str(path))
+    weights.load(fresh, weights.read_file(path), str(path))
+    batch = source.example_batch(2, torch.Generator().manual_seed(4))
+    with torch.no_grad():
+        expected, got = run_alone(source, batch)[1], run_alone(fresh, batch)[1]
+    assert expected.keys() == got.keys()
+    for key in expected:
+        torch.testing.assert_close(got[key], expected[key], rtol=0, atol=0, msg=f"{name}: {key}")
+
+
+def test_example_batch_is_batch_first_and_seeded(name):
+    expert = build_alone(name)
+    one = expert.example_batch(3, torch.Generator().manual_seed(5))
+    two = expert.example_batch(3, torch.Generator().manual_seed(5))
+    assert one and all(v.shape[0] == 3 for v in one.values() if torch.is_tensor(v))
+    assert one.keys() == two.keys() and all(torch.equal(one[k], two[k]) for k in one)
