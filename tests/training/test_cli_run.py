@@ -100,3 +100,8 @@ def test_predict_visualize_and_experts_after_fit(workdir, capsys):
     rows = capsys.readouterr().out.splitlines()
     assert rows[0].split() == ["name", "origin", "target"]
     assert any(r.split()[:2] == ["geometry", "vlga"] for r in rows)
+    capsys.readouterr()
+    assert main(["backbones"]) == 0
+    rows = capsys.readouterr().out.splitlines()
+    assert rows[0].split() == ["name", "origin", "target"]
+    assert any(r.split() == ["dvgt2", "vlga", "vlga.backbones.dvgt2.model:DVGT2"] for r in rows)

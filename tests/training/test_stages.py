@@ -6,7 +6,7 @@ import pytest
 import torch
 import yaml
 
-from conftest import fast
+from conftest import CONFIGS, fast
 from vlga.cli import build_cli
 from vlga.training.stage import Stage
 
@@ -66,3 +66,43 @@ def test_joint_stage_starts_from_the_geometry_stage_output(workdir):
     for name, value in ema.items():  # the geometry stage's EMA weights, decoder included
         assert torch.equal(params[name], value), name
     assert any(k.startswith("geometry.pointmap_decoder.") for k in ema)
+
+
+@pytest.fixture(scope="module")
+def tiny_policy():
+    from vlga.policy import VLGAPolicy, load_policy_config
+
+    return VLGAPolicy(load_policy_config(CONFIGS / "model/tiny.yaml"))
+
+
+@pytest.mark.parametrize("weights, trainable, message", [
+    # A trainable expert no active loss reaches would get no gradient: DDP waits for it forever.
+    ({"geometry.pointmap": 1.0}, ["geometry.*", "action.*"],
+     r"model.stage.trainable: 'action.\*' trains expert 'action', which no active loss reaches"),
+    # An active loss whose expert is frozen trains nothing it is meant to.
+    ({"action.flow": 1.0, "geometry.pointmap": 0.1}, ["action.*"],
+     r"model.stage: loss 'geometry.pointmap' is active but its expert trains nothing"),
+    ({"geometry.pointmp": 1.0}, ["geometry.*"], r"model.stage.loss_weights: unknown loss 'geometry.pointmp'"),
+    ({"geometry.pointmap": 0.0}, ["geometry.*"], r"model.stage.loss_weights: no loss has a non-zero weight"),
+])
+def test_inconsistent_stage_is_refused_in_one_line(tiny_policy, weights, trainable, message):
+    with pytest.raises(ValueError, match=message) as err:
+        Stage(weights, trainable).apply(tiny_policy)
+    assert "\n" not in str(err.value)
+
+
+def test_upstream_experts_may_train_on_a_downstream_loss(tiny_policy):
+    """The Tab. 5 ablation without L_pmap: G trains through A's flow loss alone (A sees G)."""
+    Stage({"action.flow": 1.0, "geometry.pointmap": 0.0}, ["geometry.*", "action.*"]).apply(tiny_policy)
+    assert tiny_policy.experts["geometry"].projector[0].weight.requires_grad
+    assert not tiny_policy.experts["geometry"].backbone.patch_embed.cls_token.requires_grad  # a frozen part
+
+
+def test_cli_refuses_an_inconsistent_stage_before_training(workdir, capsys):
+    from vlga.cli import main
+
+    code = main(["fit", "--config", "configs/geometry_stage.yaml", "--model.stage.trainable",
+                 '["geometry.*", "action.*"]', *fast()])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "no active loss reaches" in err[0]
+    assert not list(workdir.glob("runs/*/version_*/checkpoints"))
