@@ -1,4 +1,4 @@
-"""The agent drives with a real trained checkpoint: vlga.policy.load_planner behind the CARLA interface."""
+"""The agent drives with a real trained checkpoint: vlga.closed_loop.planner.load_planner behind the CARLA interface."""
 
 import math
 import shutil

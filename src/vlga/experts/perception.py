@@ -41,7 +41,7 @@ _LAYER_PARAMS = (
 def unidrivevla_key_map(num_layers: int) -> dict[str, str]:
     """UniDriveVLA checkpoint key -> this expert's key, for the MoT layers and final norm only.
 
-    Verified by reading the code: the prefix, Qwen3 parameter names (which vlga.mot.layers reuses) and
+    Verified by reading the code: the prefix, Qwen3 parameter names (which vlga.nn.expert_layer reuses) and
     qk-norm without biases. Not verified: a real checkpoint file (its release is a torch pickle; convert it to
     safetensors first, vlga never unpickles). UniDriveVLA's query features and heads are 256-d Sparse4D
     decoders projected up to 1024, so they have no counterpart here and are not mapped.
