@@ -9,21 +9,18 @@ import pytest
 import torch
 from safetensors.torch import save_file
 
-from plugin_fixture import PLUGIN_NAMES
+from plugin_fixture import activate, registered
 from vlga import backbones, experts
 from vlga.backbones import BackboneSpec, GeometryBackbone
 from vlga.config import from_dict
 
-PLUGINS = PLUGIN_NAMES["vlga.backbones"]
-NAMES = sorted({e.name for e in backbones.available()} | set(PLUGINS))
+NAMES = registered("vlga.backbones", backbones.available())
 
 
 @pytest.fixture(params=NAMES)
 def name(request):
-    """A registered backbone's name; a plugin's is registered (pip-installed fixture package) for the test."""
-    if request.param in PLUGINS:
-        request.getfixturevalue("with_plugin")
-    return request.param
+    """A registered backbone's name, plug-ins included."""
+    return activate(request, "vlga.backbones")
 
 
 def small_spec(name: str) -> BackboneSpec:

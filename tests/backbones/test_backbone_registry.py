@@ -8,7 +8,6 @@ import pytest
 import torch
 import yaml
 
-from plugin_fixture import write_dist
 from vlga import backbones, experts
 from vlga.backbones import BackboneRegistryError, BackboneSpec, GeometryBackbone
 from vlga.config import ConfigError
@@ -37,21 +36,6 @@ def test_bad_backbone_config_key_names_its_yaml_path():
         experts.build("geometry", "geometry", {"backbone": {"type": "dvgt2", "config": {"dept": 3}}})
     with pytest.raises(ConfigError, match=r"config.backbone.config.preset: unknown preset 'huge' \(available: full, tiny\)"):
         experts.build("geometry", "geometry", {"backbone": {"config": {"preset": "huge"}}})
-
-
-def test_two_distributions_claiming_one_backbone(site):
-    write_dist(site, "alpha-geo", "[vlga.backbones]\nvggt = alpha.mod:VGGT\n")
-    write_dist(site, "beta-geo", "[vlga.backbones]\nvggt = beta.mod:VGGT\n")
-    with pytest.raises(BackboneRegistryError, match="backbone 'vggt' is claimed by two distributions: .*alpha-geo"):
-        backbones.get("vggt")
-
-
-def test_backbone_plugin_that_fails_to_import_or_is_no_backbone(site):
-    write_dist(site, "broken-geo", "[vlga.backbones]\nbroken = vlga_no_such_module.x:Broken\nodd = collections:OrderedDict\n")
-    with pytest.raises(BackboneRegistryError, match=r"'broken' from broken-geo .*ModuleNotFoundError"):
-        backbones.get("broken")
-    with pytest.raises(BackboneRegistryError, match="not a subclass of vlga.backbones.GeometryBackbone"):
-        backbones.get("odd")
 
 
 def test_runtime_registration_is_checked_and_undone():

@@ -8,22 +8,19 @@ import pytest
 import torch
 from safetensors.torch import save_file
 
-from plugin_fixture import PLUGIN_NAMES
+from plugin_fixture import activate, registered
 from toy import toy
 from vlga import experts, weights
 from vlga.experts import Expert, ExpertConfig
 from vlga.mot import MoT, MoTConfig
 
-PLUGINS = PLUGIN_NAMES["vlga.experts"]
-NAMES = sorted({e.name for e in experts.available()} | set(PLUGINS))
+NAMES = registered("vlga.experts", experts.available())
 
 
 @pytest.fixture(params=NAMES)
 def name(request):
-    """A registered expert's name; a plugin's is registered (pip-installed fixture package) for the test."""
-    if request.param in PLUGINS:
-        request.getfixturevalue("with_plugin")
-    return request.param
+    """A registered expert's name, plug-ins included."""
+    return activate(request, "vlga.experts")
 
 
 def build_alone(name, seed=0):

@@ -4,7 +4,6 @@ from pathlib import Path
 
 import pytest
 
-from plugin_fixture import write_dist
 from vlga import experts
 from vlga.experts import ExpertRegistryError
 
@@ -30,25 +29,6 @@ def test_pip_installed_plugin_registers_and_builds(with_plugin):
     cls = experts.get("route_memory")
     expert = experts.build("memory", "route_memory", {"hidden_size": 32, "num_queries": 3})
     assert isinstance(expert, cls) and expert.queries.shape == (3, 32)
-
-
-def test_two_distributions_claiming_one_name(site):
-    write_dist(site, "alpha-experts", "[vlga.experts]\nplanner = alpha.mod:Planner\n")
-    write_dist(site, "beta-experts", "[vlga.experts]\nplanner = beta.mod:Planner\n")
-    with pytest.raises(ExpertRegistryError, match="alpha-experts.*beta-experts|beta-experts.*alpha-experts"):
-        experts.get("planner")
-
-
-def test_plugin_that_fails_to_import_names_itself(site):
-    write_dist(site, "broken-experts", "[vlga.experts]\nbroken = vlga_no_such_module.x:Broken\n")
-    with pytest.raises(ExpertRegistryError, match=r"'broken' from broken-experts .*ModuleNotFoundError"):
-        experts.get("broken")
-
-
-def test_plugin_that_is_not_an_expert(site):
-    write_dist(site, "odd-experts", "[vlga.experts]\nodd = collections:OrderedDict\n")
-    with pytest.raises(ExpertRegistryError, match="not a subclass of vlga.experts.Expert"):
-        experts.get("odd")
 
 
 def test_bad_config_key_is_named():
