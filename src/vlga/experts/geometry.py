@@ -14,6 +14,7 @@ from torch import Tensor, nn
 
 from vlga import backbones
 from vlga.backbones import BackboneSpec
+from vlga.conventions.rig import CAMERAS
 from vlga.experts.base import Expert, ExpertConfig, Stream
 from vlga.heads.pointmap import PointmapDecoder, PointmapDecoderConfig
 from vlga.heads.pointmap_loss import depth_in_range, pointmap_loss, pool_targets
@@ -26,7 +27,8 @@ REQUEST_POINTMAP = "decode_pointmap"  # batch flag: read() also decodes the poin
 class GeometryConfig(ExpertConfig):
     """backbone: the registered geometry backbone, its config block and weights file (default: the tiny
     DVGT-2, random, for tests and the demo; the published one is ``{type: dvgt2, config: {preset: full},
-    weights: checkpoints/dvgt2.pt}``). unshuffle: stride of the space-to-depth on each view's patch grid (2 = App. A's 3,060 tokens; 1 =
+    weights: checkpoints/dvgt2.pt}``).
+    unshuffle: stride of the space-to-depth on each view's patch grid (2 = App. A's 3,060 tokens; 1 =
     Sec. 3.3's 12,240). projector_hidden_size: width of the 2-layer projector (None: hidden_size).
     num_views: cameras with a learned view embedding (1-D RoPE ids do not say which camera a token came from).
     supervision_stride: 1 = per-pixel loss; s > 1 = GT and mask averaged over s×s pixel cells and the decoder
@@ -39,7 +41,7 @@ class GeometryConfig(ExpertConfig):
     backbone: BackboneSpec = field(default_factory=lambda: BackboneSpec("dvgt2", {"preset": "tiny"}))
     unshuffle: int = 2
     projector_hidden_size: int | None = None
-    num_views: int = 6
+    num_views: int = len(CAMERAS)
     decoder: PointmapDecoderConfig = field(default_factory=PointmapDecoderConfig)
     supervision_stride: int = 1
     b_floor_m: float = 0.01

@@ -12,7 +12,7 @@ from torch import Tensor, nn
 
 from vlga import weights
 from vlga.conventions.bev import OCC_GRID_SIZE
-from vlga.conventions.horizon import NUM_COMMANDS
+from vlga.conventions.horizon import NUM_COMMANDS, NUM_FUTURE_STEPS
 from vlga.experts.base import Expert, ExpertConfig, Stream
 from vlga.heads.detection import DetectionHead, box_residual
 from vlga.heads.ego_status import EgoStatusHead, ego_status_loss
@@ -207,7 +207,8 @@ class PerceptionExpert(Expert):
         """Three agent boxes (one padded), two map polylines, a 200×200 occupancy frame, ego status."""
         b, m, c = batch_size, 3, self.config
         boxes = torch.randn(b, m, 9, generator=generator) * 10
-        occupancy = (torch.rand(b, 6, 200, 200, generator=generator) > 0.9).to(torch.uint8)
+        grid = (b, NUM_FUTURE_STEPS, OCC_GRID_SIZE, OCC_GRID_SIZE)
+        occupancy = (torch.rand(grid, generator=generator) > 0.9).to(torch.uint8)
         return {
             "gt_boxes": boxes,
             "gt_labels": torch.randint(0, c.num_classes, (b, m), generator=generator),

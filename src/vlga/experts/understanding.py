@@ -24,6 +24,7 @@ from vlga.backbones.qwen3_vl.patchify import patchify
 from vlga.backbones.qwen3_vl.presets import QWEN3_VL_PRESETS
 from vlga.backbones.qwen3_vl.vision import Qwen3VLVisionTower
 from vlga.config import from_dict
+from vlga.conventions.rig import CAMERAS
 from vlga.experts.base import Expert, ExpertConfig, Stream
 from vlga.mot.protocol import RotarySpec
 from vlga.text.prompt import VIEW_ORDER, VIEW_TOKENS, DrivingPrompt
@@ -50,7 +51,7 @@ class UnderstandingConfig(ExpertConfig):
     vision: Qwen3VLVisionConfig = field(default_factory=Qwen3VLVisionConfig)
     checkpoint: str | None = None
     tokenizer: str | None = None
-    num_views: int = 6
+    num_views: int = len(CAMERAS)
     view_tokens: list[str] = field(default_factory=lambda: list(VIEW_TOKENS))
     view_order: list[int] = field(default_factory=lambda: list(VIEW_ORDER))
     compute_logits: bool = False
