@@ -147,3 +147,12 @@ def test_missing_vision_tensor_is_named_as_in_the_checkpoint(reference, tmp_path
     path = single_file_copy(directory, tmp_path, lambda s: s.pop("model.visual.pos_embed.weight"))
     with pytest.raises(CheckpointError, match=r"1 missing \(first: 'model.visual.pos_embed.weight'\)"):
         load_qwen3_vl(path)
+
+
+def test_tensor_of_the_wrong_dtype_kind_is_named_from_the_header(reference, tmp_path):
+    _, directory = reference
+    key = "model.language_model.norm.weight"
+    path = single_file_copy(directory, tmp_path, lambda s: s.update({key: s[key].to(torch.int64)}))
+    with pytest.raises(CheckpointError, match=re.escape(f"1 of the wrong dtype (first: '{key}' is torch.int64, "
+                                                         "the model expects float)")):
+        load_qwen3_vl(path)

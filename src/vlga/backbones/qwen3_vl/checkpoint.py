@@ -18,8 +18,8 @@ from vlga.weights import CheckpointError, TensorInfo
 _PREFIXES = (("model.language_model.", ""), ("model.visual.", "visual."), ("lm_head.", "lm_head."))
 # safetensors header dtype names.
 _DTYPES = {"F64": torch.float64, "F32": torch.float32, "F16": torch.float16, "BF16": torch.bfloat16,
-           "I64": torch.int64, "I32": torch.int32, "I16": torch.int16, "I8": torch.int8, "U8": torch.uint8,
-           "BOOL": torch.bool}
+           "F8_E4M3": torch.float8_e4m3fn, "F8_E5M2": torch.float8_e5m2, "I64": torch.int64, "I32": torch.int32,
+           "I16": torch.int16, "I8": torch.int8, "U8": torch.uint8, "BOOL": torch.bool}
 
 
 def read_hf_config(directory: str | Path) -> dict[str, Any]:
@@ -124,7 +124,10 @@ def load_weights(module: nn.Module, directory: str | Path, strict: bool = True,
         with safe_open(str(file), framework="pt") as f:
             for key in (k for k in f.keys() if k not in ignore):
                 info = f.get_slice(key)
-                found[key] = TensorInfo(tuple(info.get_shape()), _DTYPES.get(info.get_dtype(), torch.float32))
+                if info.get_dtype() not in _DTYPES:
+                    raise CheckpointError(f"{file}: tensor '{key}' has dtype {info.get_dtype()}, which vlga does "
+                                          "not read")
+                found[key] = TensorInfo(tuple(info.get_shape()), _DTYPES[info.get_dtype()])
                 source[key] = file
     weights.check(found, expected, f"checkpoint {directory}", strict=strict)
     for file in files:
