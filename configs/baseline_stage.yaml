@@ -6,12 +6,25 @@
 seed_everything: 0
 model:
   policy: model/tiny.yaml
-  loss_weights:
-    perception.detection: 1.0
-    perception.occupancy: 1.0
-    perception.ego_status: 1.0
-    action.flow: 1.0
   drop_experts: [geometry]
+  stage:
+    loss_weights:
+      perception.detection: 1.0
+      perception.occupancy: 1.0
+      perception.ego_status: 1.0
+      action.flow: 1.0
+    trainable: ["perception.*", "action.*"]
+    # Left frozen: parts no loss reaches on this data. The demo (like nuScenes' targets here) carries no map
+    # polylines, motion labels or box-quality targets, so the map class heads, the last layer's map branch,
+    # the motion heads and the quality heads get no gradient; the ego box's key points fall outside every
+    # camera, so the ego aggregation samples nothing. A trainable parameter without a gradient stalls DDP.
+    # With map labels, drop the map entries and add perception.map: 1.0.
+    frozen: ["perception.front_end.decoder.layers.*.map_refine.cls_layers.*",
+             "perception.front_end.decoder.layers.1.map_aggregation.*",
+             "perception.front_end.decoder.layers.1.map_refine.*",
+             "perception.front_end.decoder.layers.*.det_refine.quality_layers.*",
+             "perception.front_end.decoder.layers.*.ego_aggregation.*",
+             "perception.front_end.decoder.motion_refine.*", "perception.front_end.motion_down.*"]
   optimizer:
     lr: 1.0e-4
     weight_decay: 1.0e-7
@@ -26,22 +39,3 @@ trainer:
   logger:
     class_path: lightning.pytorch.loggers.CSVLogger
     init_args: {save_dir: runs, name: baseline_stage}
-  callbacks:
-    - class_path: vlga.training.StageFreezing
-      init_args:
-        trainable: ["perception.*", "action.*"]
-        # Left frozen: parts no loss reaches on this data. The demo (like nuScenes' targets here) carries no
-        # map polylines, motion labels or box-quality targets, so the map class heads, the last layer's map
-        # branch, the motion heads and the quality heads get no gradient; the ego box's key points fall
-        # outside every camera, so the ego aggregation samples nothing. A trainable parameter without a
-        # gradient stalls DDP. With map labels, drop the map entries and add perception.map: 1.0.
-        frozen: ["perception.front_end.decoder.layers.*.map_refine.cls_layers.*",
-                 "perception.front_end.decoder.layers.1.map_aggregation.*",
-                 "perception.front_end.decoder.layers.1.map_refine.*",
-                 "perception.front_end.decoder.layers.*.det_refine.quality_layers.*",
-                 "perception.front_end.decoder.layers.*.ego_aggregation.*",
-                 "perception.front_end.decoder.motion_refine.*", "perception.front_end.motion_down.*"]
-    - class_path: vlga.training.EMA
-      init_args: {momentum: 2.0e-4, warmup_steps: 2000}
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args: {save_last: true, filename: "{epoch}-{step}"}

@@ -18,15 +18,15 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from vlga import weights
 from vlga.backbones.unidrivevla.ego_status import STATUS_DIMS, ego_status_from_batch
-from vlga.checkpoints import load_module_file
 from vlga.conventions.horizon import NUM_COMMANDS
 from vlga.experts.action import X_T, ActionConfig, ActionExpert, T, require
 from vlga.experts.base import Expert, StepFn, Stream
-from vlga.heads.flow_matching import euler_sample, interpolate, sample_time
 from vlga.heads.min_snr_flow import min_snr_flow_loss
 from vlga.heads.unidrivevla_conditioning import ActionTokens
 from vlga.heads.waypoints import waypoints_to_deltas
+from vlga.nn.flow_matching import euler_sample, interpolate, sample_time
 
 
 @dataclass
@@ -72,10 +72,10 @@ class UniDriveVLAActionExpert(Expert):
         self.register_buffer("delta_mean", torch.tensor(config.delta_mean), persistent=False)
         self.register_buffer("delta_std", torch.tensor(config.delta_std) + 1e-6, persistent=False)
         if config.checkpoint:
-            load_module_file(self, config.checkpoint, "action.checkpoint")
+            weights.load(self, weights.read_file(config.checkpoint), f"action.checkpoint {config.checkpoint}")
 
-    def external_parts(self) -> tuple[str, ...]:
-        return ("",) if self.config.checkpoint else ()
+    def external_weights(self) -> dict[str, str]:
+        return {"": self.config.checkpoint} if self.config.checkpoint else {}
 
     _check_source = staticmethod(ActionExpert._check_source)
 

@@ -16,18 +16,18 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from vlga import weights
 from vlga.backbones.unidrivevla.aggregation import lidar_to_image
 from vlga.backbones.unidrivevla.anchors import anchors_to_boxes
 from vlga.backbones.unidrivevla.config import SparsePerceptionConfig
 from vlga.backbones.unidrivevla.decoder import LayerPredictions
 from vlga.backbones.unidrivevla.ego_status import ego_status_from_batch
 from vlga.backbones.unidrivevla.front_end import SparseFrontEnd
-from vlga.checkpoints import load_module_file
 from vlga.conventions.bev import OCC_GRID_SIZE
 from vlga.experts.base import Expert, ExpertConfig, Stream
 from vlga.heads.detection import box_residual
 from vlga.heads.occupancy import OccupancyHead, occupancy_loss
-from vlga.heads.set_loss import set_loss
+from vlga.nn.set_loss import set_loss
 
 
 @dataclass
@@ -67,12 +67,12 @@ class UniDriveVLAPerceptionExpert(Expert):
                                  f"{self.occupancy_head.grid_size}-cell grid, which does not divide the "
                                  f"{OCC_GRID_SIZE}-cell occupancy labels")
         if config.checkpoint:
-            load_module_file(self, config.checkpoint, "perception.checkpoint")
+            weights.load(self, weights.read_file(config.checkpoint), f"perception.checkpoint {config.checkpoint}")
             if config.freeze_checkpoint:
                 self.requires_grad_(False)
 
-    def external_parts(self) -> tuple[str, ...]:
-        return ("",) if self.config.checkpoint else ()
+    def external_weights(self) -> dict[str, str]:
+        return {"": self.config.checkpoint} if self.config.checkpoint else {}
 
     # --- inputs and outputs -------------------------------------------------------------------------
     def embed(self, batch: Mapping[str, Any], upstream: Mapping[str, Mapping[str, Tensor]]) -> Stream:
@@ -102,11 +102,14 @@ class UniDriveVLAPerceptionExpert(Expert):
         """hidden (B, N, D) -> agent_logits (B, Na, C), agent_boxes (B, Na, 9) (vlga layout), agent_anchors
         (B, Na, 11), agent_quality (B, Na, 2), map_logits (B, Nm, Cm), map_points (B, Nm, P, 2), ego_status
         (B, 6) (see vlga.backbones.unidrivevla.ego_status), motion_logits (B, Na, M), motion_trajs
-        (B, Na, M, T, 2), occupancy_logits (B, G, G) with the occupancy head; LIDAR_TOP, metres."""
-        stage2, occ = self.front_end.decode(hidden, stream.extras["front_end"])
+        (B, Na, M, T, 2), occupancy_logits (B, G, G) with the occupancy head; LIDAR_TOP, metres. stage1_*: the
+        quality and motion of the decoder's stage 1 (before the MoT), which UniDriveVLA's losses also read."""
+        state = stream.extras["front_end"]
+        stage2, occ = self.front_end.decode(hidden, state)
         last = stage2.predictions[-1]
         out = {"hidden": hidden, **self._predictions(last), "motion_logits": stage2.motion_logits,
-               "motion_trajs": stage2.motion_trajs}
+               "motion_trajs": stage2.motion_trajs, "stage1_agent_quality": state.stage1.predictions[-1].det_quality,
+               "stage1_motion_logits": state.stage1.motion_logits, "stage1_motion_trajs": state.stage1.motion_trajs}
         if self.occupancy_head is not None:
             out["occupancy_logits"] = self.occupancy_head(occ)
         return out

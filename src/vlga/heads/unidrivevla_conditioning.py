@@ -6,7 +6,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from vlga.heads.time_embedding import sinusoidal_time_embedding
+from vlga.nn.time_embedding import sinusoidal_time_embedding
 
 
 class NormedMLP(nn.Module):

@@ -9,7 +9,7 @@ import pytest
 import yaml
 from udv_golden import GOLDEN, MODEL, Golden, deepspeed_file, qwen_dir
 
-from vlga.backbones.unidrivevla.convert import convert
+from vlga.convert.unidrivevla import convert
 
 
 @pytest.fixture(scope="session")

@@ -14,9 +14,9 @@ from safetensors.torch import load_file
 from udv_golden import MODEL, deepspeed_file, qwen_dir
 
 from vlga.backbones.unidrivevla.checkpoint import lora_pair
-from vlga.backbones.unidrivevla.convert import convert
-from vlga.checkpoints import CheckpointError
+from vlga.weights import CheckpointError
 from vlga.cli import main
+from vlga.convert.unidrivevla import convert
 
 LORA_ALPHA = 8.0  # the golden's lora_cfg (r = 4)
 
@@ -141,5 +141,5 @@ def test_cli_refuses_an_existing_output_and_reports_one_line(tmp_path, qwen, wei
 
 def test_a_pickled_object_is_refused(tmp_path, qwen):
     torch.save({"module": {"x": torch.zeros(1)}, "hook": object()}, tmp_path / "evil.pt")
-    with pytest.raises(CheckpointError, match="weights_only=True"):
+    with pytest.raises(CheckpointError, match="not a plain weights-only file"):
         convert(tmp_path / "evil.pt", tmp_path / "out", qwen, MODEL)

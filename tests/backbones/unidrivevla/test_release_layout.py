@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from vlga.backbones.unidrivevla.convert import expected_tensors, plan_conversion
+from vlga.convert.unidrivevla import expected_tensors, plan_conversion
 from vlga.experts.unidrivevla_action import UniDriveVLAActionConfig
 
 DATA = Path(__file__).parent / "data"

@@ -8,7 +8,7 @@ from pathlib import Path
 import torch
 from safetensors import safe_open
 
-from vlga.backbones.qwen3_vl import demo_tokenizer
+from vlga.text.tokenizer import demo_tokenizer
 
 DATA = Path(__file__).parent / "data"
 GOLDEN = DATA / "unidrivevla_tiny.safetensors"

@@ -44,10 +44,13 @@ class PointAnchorEncoder(nn.Module):
 
 
 def default_box_anchors(count: int) -> Tensor:
-    """(count, 11) anchors on a square BEV grid over ±40 m, a 4.5 × 1.9 × 1.6 m car heading +y, at rest.
+    """(count, 11) anchors on a square BEV grid over ±40 m, a 4.5 × 1.9 × 1.6 m car at rest, the headings
+    spread evenly over the full turn (anchor k at 2πk / count).
 
     UniDriveVLA starts from k-means anchors of the nuScenes boxes and ships them in its checkpoint; without one,
-    a uniform layout is the honest start and training moves the anchors (they are parameters)."""
+    a uniform layout is the honest start and training moves the anchors (they are parameters). The headings
+    differ because one shared heading feeds the yaw embedding a constant, whose ReLU stack can then die for
+    every anchor at once and never train."""
     side = math.ceil(math.sqrt(count))
     axis = torch.linspace(-40.0, 40.0, side)
     grid = torch.stack(torch.meshgrid(axis, axis, indexing="xy"), dim=-1).reshape(-1, 2)[:count]
@@ -55,8 +58,21 @@ def default_box_anchors(count: int) -> Tensor:
     anchors[:, X:Y + 1] = grid
     anchors[:, Z] = -1.0
     anchors[:, W:H + 1] = torch.tensor([4.5, 1.9, 1.6]).log()
-    anchors[:, SIN] = 1.0
+    yaw = torch.arange(count) * (2 * math.pi / count)
+    anchors[:, SIN], anchors[:, COS] = yaw.sin(), yaw.cos()
     return anchors
+
+
+def default_motion_anchors(num_classes: int, modes: int, steps: int, step_m: float = 1.0) -> Tensor:
+    """(num_classes, modes, steps, 2) typical trajectories in the agent's frame: mode m a straight line of
+    ``step_m`` metres per step at heading 2πm / modes, the same for every class.
+
+    UniDriveVLA ships k-means trajectories per class; without them the modes must still differ, since
+    all-zero anchors give the motion embedding one constant input for every agent."""
+    yaw = torch.arange(modes) * (2 * math.pi / modes)
+    distance = torch.arange(1, steps + 1) * step_m
+    xy = torch.stack([yaw.cos(), yaw.sin()], dim=-1)[:, None] * distance[None, :, None]
+    return xy.expand(num_classes, -1, -1, -1).clone()
 
 
 def default_map_anchors(count: int, num_points: int) -> Tensor:

@@ -16,7 +16,13 @@ import torch
 from torch import Tensor, nn
 
 from vlga.backbones.unidrivevla.aggregation import DeformableAggregation
-from vlga.backbones.unidrivevla.anchors import COS, SIN, BoxAnchorEncoder, PointAnchorEncoder
+from vlga.backbones.unidrivevla.anchors import (
+    COS,
+    SIN,
+    BoxAnchorEncoder,
+    PointAnchorEncoder,
+    default_motion_anchors,
+)
 from vlga.backbones.unidrivevla.attention import InstanceAttention
 from vlga.backbones.unidrivevla.config import SparsePerceptionConfig
 from vlga.backbones.unidrivevla.ffn import AsymmetricFFN
@@ -125,8 +131,8 @@ class DecoderLayer(nn.Module):
 
 @dataclass(frozen=True)
 class Stage1:
-    """Stage 1's last instances, the motion mode queries (B, N, M, E), motion token (B, N, E) and every layer's
-    predictions (for the losses)."""
+    """Stage 1's last instances, the motion mode queries (B, N, M, E), motion token (B, N, E), its motion
+    prediction (logits (B, N, M), trajectories (B, N, M, T, 2)) and every layer's predictions (for the losses)."""
 
     det: Instances
     map: Instances
@@ -134,6 +140,7 @@ class Stage1:
     motion_queries: Tensor
     motion_token: Tensor
     motion_logits: Tensor
+    motion_trajs: Tensor
     predictions: tuple[LayerPredictions, ...]
 
 
@@ -159,8 +166,7 @@ class UnifiedDecoder(nn.Module):
         self.fc_after = nn.Linear(2 * e, e, bias=False)
         self.layers = nn.ModuleList(DecoderLayer(c) for _ in range(c.num_layers))
         self.motion_refine = nn.ModuleList(MotionRefinement(e, c.motion_steps) for _ in range(1 + c.num_stage2_layers))
-        # Per class and mode, a typical trajectory (T, 2) in the agent's frame; UniDriveVLA ships k-means ones.
-        self.register_buffer("motion_anchor", torch.zeros(c.num_classes, c.motion_modes, c.motion_steps, 2))
+        self.register_buffer("motion_anchor", default_motion_anchors(c.num_classes, c.motion_modes, c.motion_steps))
 
     def stage1(self, det: Instances, map_: Instances, ego: Instances, cams: Cameras) -> Stage1:
         predictions = []
@@ -169,10 +175,10 @@ class UnifiedDecoder(nn.Module):
             predictions.append(pred)
         queries = self.motion_queries(det.anchor, predictions[-1].det_logits)
         motion_query = queries + (det.feature + det.embed)[:, :, None]
-        logits, _ = self.motion_refine[0](motion_query)
+        logits, trajs = self.motion_refine[0](motion_query)
         best = logits.argmax(-1)[..., None, None].expand(-1, -1, 1, motion_query.shape[-1])
         token = motion_query.gather(2, best).squeeze(2)
-        return Stage1(det, map_, ego, queries, token, logits, tuple(predictions))
+        return Stage1(det, map_, ego, queries, token, logits, trajs, tuple(predictions))
 
     def motion_queries(self, det_anchor: Tensor, det_logits: Tensor) -> Tensor:
         """Each agent's class's motion anchors, rotated to its heading; their end points embedded (B, N, M, E)."""

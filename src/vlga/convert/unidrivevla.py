@@ -28,6 +28,7 @@ import torch
 from safetensors.torch import save_file
 from torch import Tensor
 
+from vlga import weights
 from vlga.backbones.qwen3_vl.checkpoint import checkpoint_key, read_hf_config
 from vlga.backbones.unidrivevla.checkpoint import (
     DECODER,
@@ -43,7 +44,10 @@ from vlga.backbones.unidrivevla.checkpoint import (
     read_layout,
     understanding_source,
 )
-from vlga.checkpoints import CheckpointError
+from vlga.experts import registry
+from vlga.experts.unidrivevla_action import UniDriveVLAActionConfig
+from vlga.policy import ExpertSpec, load_policy_config
+from vlga.weights import CheckpointError
 
 ROLES = {"understanding": "understanding", "unidrivevla_perception": "perception", "unidrivevla_action": "action"}
 #: UniDriveVLA's ``lora_cfg``: r = 64, lora_alpha = 128 in every released stage config.
@@ -73,14 +77,7 @@ class Report:
 
 def read_state(path: str | Path) -> dict[str, Tensor]:
     """The model tensors of a UniDriveVLA file: unwrap ``module`` / ``state_dict``, strip ``module.`` prefixes."""
-    path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"{path}: no such checkpoint file")
-    try:
-        raw = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
-    except Exception as exc:
-        raise CheckpointError(f"{path}: cannot read with torch.load(weights_only=True) ({type(exc).__name__}: "
-                              f"{exc})".splitlines()[0]) from exc
+    raw = weights.read_file(path)
     for key in ("module", "state_dict"):
         if isinstance(raw, Mapping) and isinstance(raw.get(key), Mapping):
             raw = raw[key]
@@ -88,9 +85,7 @@ def read_state(path: str | Path) -> dict[str, Tensor]:
     if not isinstance(raw, Mapping) or not raw:
         raise CheckpointError(f"{path}: holds no state dict (expected one under 'module' or 'state_dict')")
     state = {}
-    for key, value in raw.items():
-        if not torch.is_tensor(value):
-            raise CheckpointError(f"{path}: '{key}' is a {type(value).__name__}, not a tensor")
+    for key, value in weights.as_tensors(raw, str(path)).items():
         while key.startswith("module."):
             key = key[len("module."):]
         state[key] = value
@@ -99,9 +94,6 @@ def read_state(path: str | Path) -> dict[str, Tensor]:
 
 def expected_tensors(model_config: str | Path) -> dict[str, dict[str, tuple[int, ...]]]:
     """role -> {key: shape} the model config's U / P / A load (U in Hugging Face naming), built on meta."""
-    from vlga.experts import registry
-    from vlga.policy import ExpertSpec, load_policy_config
-
     config = load_policy_config(str(model_config))
     found: dict[str, dict[str, tuple[int, ...]]] = {}
     for name, spec in config.experts.items():
@@ -274,9 +266,6 @@ def convert(checkpoint: str | Path, out: str | Path, qwen: str | Path, model_con
 
 
 def _action_config(model_config: str | Path) -> dict:
-    from vlga.experts.unidrivevla_action import UniDriveVLAActionConfig
-    from vlga.policy import ExpertSpec, load_policy_config
-
     for spec in load_policy_config(str(model_config)).experts.values():
         spec = spec if isinstance(spec, ExpertSpec) else ExpertSpec(**spec)
         if spec.type == "unidrivevla_action":
