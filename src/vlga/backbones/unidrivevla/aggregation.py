@@ -1,20 +1,17 @@
 """Deformable feature aggregation over the cameras (Sparse4D), in plain PyTorch.
 
 Key points are projected into every view; each is sampled bilinearly from every feature level and the samples
-are summed with learned weights (softmax over views × levels × points, per channel group). The arithmetic is
-that of Sparse4D's CUDA op, which UniDriveVLA's released models run: bilinear at ``u · size − 0.5`` with zero
-outside the map, and points outside the open image rectangle dropped. (Sparse4D's own grid_sample fallback
-keeps those, which differs within half a feature pixel outside the border.)
+are summed with learned weights (softmax over views × levels × points, per channel group), with the
+arithmetic of Sparse4D's CUDA op that UniDriveVLA's released models run (:mod:`vlga.nn.multi_view_sampling`).
 """
 
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
-from einops import rearrange
 from torch import Tensor, nn
 
 from vlga.backbones.unidrivevla.blocks import relu_ln_stack
+from vlga.nn.multi_view_sampling import project_to_views, sample_views
 
 
 def lidar_to_image(intrinsics: Tensor, cam_to_lidar: Tensor) -> Tensor:
@@ -23,14 +20,6 @@ def lidar_to_image(intrinsics: Tensor, cam_to_lidar: Tensor) -> Tensor:
     k[..., :3, :3] = intrinsics
     k[..., 3, 3] = 1.0
     return k @ torch.linalg.inv(cam_to_lidar)
-
-
-def project(points: Tensor, projection: Tensor, image_wh: Tensor) -> Tensor:
-    """points (B, N, K, 3) LIDAR_TOP, projection (B, V, 4, 4), image_wh (B, V, 2) -> (B, V, N, K, 2) in image
-    fractions (0 … 1 across the image); depth is clamped at 1e-5 m, as Sparse4D does."""
-    homogeneous = torch.cat([points, torch.ones_like(points[..., :1])], dim=-1)
-    cam = torch.einsum("bvij,bnkj->bvnki", projection, homogeneous)
-    return cam[..., :2] / cam[..., 2:3].clamp(min=1e-5) / image_wh[:, :, None, None]
 
 
 class DeformableAggregation(nn.Module):
@@ -66,16 +55,6 @@ class DeformableAggregation(nn.Module):
         """maps (B, V, levels, E, h, w) from :class:`FeatureFusion`; projection (B, V, 4, 4), image_wh (B, V, 2)."""
         points = self.kps_generator(anchor, feature)  # (B, N, K, 3)
         weights = self.weights(feature, anchor_embed, projection)
-        uv = project(points, projection, image_wh)  # (B, V, N, K, 2)
-        inside = ((uv > 0) & (uv < 1)).all(-1)
-        grid = rearrange(uv * 2 - 1, "b v n k two -> (b v) n k two")
-        weights = weights * rearrange(inside, "b v n k -> b n v 1 k 1").to(weights.dtype)
-        out = feature.new_zeros(feature.shape[0], feature.shape[1], self.num_groups,
-                                self.embed_dims // self.num_groups)
-        for level in range(self.num_levels):
-            sampled = F.grid_sample(maps[:, :, level].flatten(0, 1), grid, mode="bilinear", padding_mode="zeros",
-                                    align_corners=False)  # (B·V, E, N, K)
-            sampled = rearrange(sampled, "(b v) (g c) n k -> b v g c n k", v=self.num_views, g=self.num_groups)
-            out = out + torch.einsum("bnvkg,bvgcnk->bngc", weights[:, :, :, level], sampled)
-        aggregated = self.output_proj(out.flatten(2))
+        uv = project_to_views(points, projection, image_wh)  # (B, V, N, K, 2)
+        aggregated = self.output_proj(sample_views(maps, uv, weights).flatten(2))
         return torch.cat([aggregated, feature], dim=-1)
