@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from vlga.nn.flow_matching import euler_sample, interpolate, masked_mse, sample_time, velocity_target
+from vlga.nn.flow_matching import euler_sample, interpolate, masked_mse, sample_time, training_point, velocity_target
 from vlga.nn.time_embedding import sinusoidal_time_embedding
 
 
@@ -58,3 +58,15 @@ def test_time_embedding_layout():
     assert emb[1, 3].item() == pytest.approx(1.0, abs=1e-6) and emb[1, 7].item() == pytest.approx(
         0.0, abs=1e-6
     )
+
+
+def test_training_point_draws_noise_then_time_and_lies_on_the_path():
+    actions = torch.randn(4, 6, 2)
+    torch.manual_seed(3)
+    noise, t, x_t = training_point(actions, 1.5, 1.0, 0.001)
+    torch.manual_seed(3)
+    expected_noise = torch.randn_like(actions)
+    expected_t = sample_time(4, 1.5, 1.0, 0.001, actions.device)
+    torch.testing.assert_close(noise, expected_noise)
+    torch.testing.assert_close(t, expected_t)
+    torch.testing.assert_close(x_t, t[:, None, None] * noise + (1 - t[:, None, None]) * actions)

@@ -16,7 +16,7 @@ from vlga.conventions.horizon import NUM_FUTURE_STEPS, NUM_PAST_STEPS
 from vlga.experts.base import Expert, ExpertConfig, StepFn, Stream
 from vlga.heads.conditioning import ActionConditioning
 from vlga.heads.waypoints import deltas_to_waypoints, waypoints_to_deltas
-from vlga.nn.flow_matching import euler_sample, interpolate, masked_mse, sample_time, velocity_target
+from vlga.nn.flow_matching import euler_sample, masked_mse, training_point, velocity_target
 
 EGO_STATUS_SOURCES = ("gt", "predicted")
 X_T, T = "action_x_t", "action_t"  # batch overrides: (B, S, 2) normalised noisy deltas and (B,) flow time
@@ -111,15 +111,8 @@ class ActionExpert(Expert):
         else:
             require(batch, ("ego_fut_traj",), "training (a batch without action_x_t)")
             actions = self.normalise(waypoints_to_deltas(batch["ego_fut_traj"].float()))
-            noise = torch.randn_like(actions)
-            t = sample_time(
-                actions.shape[0],
-                self.config.time_beta_alpha,
-                self.config.time_beta_beta,
-                self.config.t_min,
-                actions.device,
-            )
-            x_t = interpolate(actions, noise, t)
+            c = self.config
+            noise, t, x_t = training_point(actions, c.time_beta_alpha, c.time_beta_beta, c.t_min)
             extras = {"noise": noise, "actions": actions, "t": t}
         velocity, accel, command = self.ego_status(batch, upstream)
         require(batch, ("ego_past_traj",), "the past-trajectory conditioning")

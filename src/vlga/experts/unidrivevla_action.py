@@ -26,7 +26,7 @@ from vlga.experts.base import Expert, StepFn, Stream
 from vlga.heads.min_snr_flow import min_snr_flow_loss
 from vlga.heads.unidrivevla_conditioning import ActionTokens
 from vlga.heads.waypoints import waypoints_to_deltas
-from vlga.nn.flow_matching import euler_sample, interpolate, sample_time
+from vlga.nn.flow_matching import euler_sample, training_point
 
 
 @dataclass
@@ -110,9 +110,7 @@ class UniDriveVLAActionExpert(Expert):
         else:
             require(batch, ("ego_fut_traj",), "training (a batch without action_x_t)")
             actions = self.normalise(waypoints_to_deltas(batch["ego_fut_traj"].float()))
-            noise = torch.randn_like(actions)
-            t = sample_time(actions.shape[0], c.time_beta_alpha, c.time_beta_beta, c.t_min, actions.device)
-            x_t = interpolate(actions, noise, t)
+            noise, t, x_t = training_point(actions, c.time_beta_alpha, c.time_beta_beta, c.t_min)
             extras = {"noise": noise, "actions": actions, "x_t": x_t, "t": t}
         history = None
         if c.history_token:

@@ -20,6 +20,13 @@ def interpolate(actions: Tensor, noise: Tensor, t: Tensor) -> Tensor:
     return t * noise + (1 - t) * actions
 
 
+def training_point(actions: Tensor, alpha: float, beta: float, t_min: float) -> tuple[Tensor, Tensor, Tensor]:
+    """actions (B, ...) -> noise ε ~ N(0, I) (drawn first), t (B,) from :func:`sample_time`, x_t."""
+    noise = torch.randn_like(actions)
+    t = sample_time(actions.shape[0], alpha, beta, t_min, actions.device)
+    return noise, t, interpolate(actions, noise, t)
+
+
 def velocity_target(actions: Tensor, noise: Tensor) -> Tensor:
     """u = dx_t/dt = ε − a."""
     return noise - actions
