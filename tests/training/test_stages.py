@@ -54,6 +54,18 @@ def test_unmatched_freezing_pattern_is_named(workdir):
         Stage({"geometry.pointmap": 1.0}, ["geometery.*"]).apply(cli.model.policy)
 
 
+def test_frozen_exceptions_stay_frozen_and_an_unmatched_one_is_named(workdir):
+    cli = build_cli(["--config", "configs/geometry_stage.yaml", *fast()], run=False)
+    policy = cli.model.policy
+    Stage({"geometry.pointmap": 1.0}, ["geometry.*"], ["geometry.pointmap_decoder.*"]).apply(policy)
+    params = dict(policy.experts.named_parameters())
+    decoder = [p for n, p in params.items() if n.startswith("geometry.pointmap_decoder.")]
+    assert decoder and not any(p.requires_grad for p in decoder)
+    assert all(p.requires_grad for n, p in params.items() if n.startswith("geometry.layers."))
+    with pytest.raises(ValueError, match="model.stage.frozen: pattern 'geometry.nothing.\\*' matches no parameter"):
+        Stage({"geometry.pointmap": 1.0}, ["geometry.*"], ["geometry.nothing.*"]).apply(policy)
+
+
 def test_joint_stage_starts_from_the_geometry_stage_output(workdir):
     from vlga.cli import main
 
