@@ -17,7 +17,8 @@ from vlga.data.geometry import invert_pose, transform_points
 from vlga.data.sample import SampleBuilder, SampleConfig
 from vlga.data.synth import SynthConfig, generate
 from vlga.data.synth.cache import demo_root
-from vlga.data.synth.world import KINDS, make_scenario
+from vlga.data.synth.world import KINDS
+from vlga.data.synth.writer import scene_scenario
 from vlga.data.tables import REQUIRED_TABLES, NuScenesTables
 
 
@@ -39,19 +40,12 @@ def test_tables_splits_and_files(tiny_synth):
         assert img.shape == (56, 100, 3)
 
 
-def _scenario(index: int, config: SynthConfig):
-    rng = np.random.default_rng([config.seed, index])
-    return make_scenario(
-        KINDS[(index + config.seed) % len(KINDS)], rng, (config.keyframes_per_scene - 1) * 0.5
-    )
-
-
 def test_reader_recovers_world_boxes_and_ego(tiny_synth):
     config = SynthConfig(num_scenes=3, keyframes_per_scene=5, val_scenes=1, image_hw=(56, 100))
     t = NuScenesTables(tiny_synth, "v1.0-mini")
     builder = SampleBuilder(t, SampleConfig(image_hw=(56, 100), num_sweeps=0))
     scene = t.split_scenes("all")[1]
-    world = _scenario(1, config)
+    world = scene_scenario(config, 1)
     sample = t.scene_samples(scene)[2]
     lidar_to_global = t.frame(t.keyframe_data(sample, LIDAR)).sensor_to_global
     ego_xy, _ = world.ego_pose(np.array([1.0]))
@@ -137,7 +131,7 @@ def test_scenes_cover_every_command_and_stop_behind_obstacle(tmp_path):
             traj, mask = waypoints(t, neighbour_samples(t, sample, 6, "next"), g2l)
             commands.add(driving_command(traj, mask))
     assert commands == {LEFT, RIGHT, STRAIGHT}
-    stop = _scenario(KINDS.index("stop"), config)
+    stop = scene_scenario(config, KINDS.index("stop"))
     s_end = stop.ego.s_at(np.array([6.5, 100.0]))
     obstacle_rear = stop.agents[0].s0_m - stop.agents[0].size_wlh[1] / 2
     assert s_end[0] == pytest.approx(s_end[1]) and 0 < obstacle_rear - s_end[1] < 10
@@ -160,3 +154,17 @@ def test_demo_cache_generates_once_atomically(tmp_path, monkeypatch):
     assert demo_root(config) == first
     assert (first / "v1.0-mini" / "scene.json").stat().st_mtime_ns == stamp
     assert [p.name for p in first.parent.iterdir()] == [first.name]  # no temporary directory left
+
+
+def test_stopped_car_stays_for_the_scene_and_drives_on_after_it():
+    config = SynthConfig(keyframes_per_scene=20)
+    stop = scene_scenario(config, KINDS.index("stop"))
+    car = stop.agents[0]
+    duration = (config.keyframes_per_scene - 1) * 0.5
+    during = car.s_at(np.linspace(-1.0, duration + 1.0, 50))
+    assert np.all(during == car.s0_m)  # every sweep, camera and annotation of the scene sees it parked
+    ramp = stop.ego.v0_mps / car.depart_accel_mps2
+    t = np.array([duration + 1.0 + ramp + 1.0, duration + 1.0 + ramp + 3.0])
+    moved = car.s_at(t)
+    assert (moved[1] - moved[0]) / 2.0 == pytest.approx(stop.ego.v0_mps)
+    assert moved[0] - car.s0_m == pytest.approx(0.5 * car.depart_accel_mps2 * ramp**2 + stop.ego.v0_mps)

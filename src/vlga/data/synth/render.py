@@ -6,6 +6,7 @@ Polygons are clipped at a near plane in camera coordinates, then filled with sub
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -90,6 +91,41 @@ def _fill(image: np.ndarray, poly_cam: np.ndarray, k: np.ndarray, colour: np.nda
     cv2.fillPoly(image, [np.round(uv * (1 << _SHIFT)).astype(np.int32)], colour.tolist(), cv2.LINE_8, _SHIFT)
 
 
+@functools.lru_cache(maxsize=64)
+def _sky_and_ground(
+    k_flat: tuple[float, ...], world_z_in_cam: tuple[float, ...], height_m: float, image_hw: tuple[int, int]
+) -> np.ndarray:
+    """Read-only (H, W, 3) uint8 background of one view. On flat ground it depends only on K, the camera's
+    tilt and its height, so a closed loop rendering every tick computes it once per camera."""
+    h, w = image_hw
+    k = np.array(k_flat).reshape(3, 3)
+    cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    rays = np.stack([(cols - k[0, 2]) / k[0, 0], (rows - k[1, 2]) / k[1, 1], np.ones_like(cols)], -1)
+    dz = rays @ np.array(world_z_in_cam) / np.linalg.norm(rays, axis=-1)
+    # Ground fades to a haze colour with distance, which gives the horizon a depth cue.
+    ground_dist = np.where(dz < 0, height_m / np.maximum(-dz, 1e-6), np.inf)
+    haze = np.clip(ground_dist / 150.0, 0, 1)[..., None]
+    image = np.where(dz[..., None] < 0, GRASS_RGB * (1 - haze) + SKY_RGB * haze, SKY_RGB).astype(np.uint8)
+    image.flags.writeable = False
+    return image
+
+
+def _may_be_visible(polys_cam: np.ndarray, k: np.ndarray, image_hw: tuple[int, int]) -> np.ndarray:
+    """(P, n, 3) camera-frame polygons -> (P,) bool; False only where a polygon cannot touch the image:
+    wholly behind the near plane, or wholly in front of it and projecting outside (2 px margin)."""
+    h, w = image_hw
+    z = polys_cam[..., 2]
+    in_front = z.min(axis=1) >= NEAR_M
+    uv = (polys_cam @ k.T)[..., :2] / np.maximum(z, NEAR_M)[..., None]
+    outside = (
+        (uv[..., 0].max(axis=1) < -2)
+        | (uv[..., 0].min(axis=1) > w + 2)
+        | (uv[..., 1].max(axis=1) < -2)
+        | (uv[..., 1].min(axis=1) > h + 2)
+    )
+    return (z.max(axis=1) >= NEAR_M) & ~(in_front & outside)
+
+
 def box_corners(centre: np.ndarray, size_wlh: np.ndarray, yaw: float) -> np.ndarray:
     """One box -> (8, 3) world corners in the bit order used by ``_FACES``."""
     bits = (np.arange(8)[:, None] >> np.arange(3)) & 1
@@ -112,25 +148,21 @@ def render_camera(
     """Render one view -> (H, W, 3) uint8 RGB; boxes and road are the same geometry the LiDAR sees."""
     h, w = image_hw
     rot, cam_pos = cam_to_global[:3, :3], cam_to_global[:3, 3]
-    cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
-    rays = np.stack([(cols - k[0, 2]) / k[0, 0], (rows - k[1, 2]) / k[1, 1], np.ones_like(cols)], -1)
-    dz = rays @ rot[2] / np.linalg.norm(rays, axis=-1)
-    # Ground fades to a haze colour with distance, which gives the horizon a depth cue.
-    ground_dist = np.where(dz < 0, cam_pos[2] / np.maximum(-dz, 1e-6), np.inf)
-    haze = np.clip(ground_dist / 150.0, 0, 1)[..., None]
-    image = np.where(dz[..., None] < 0, GRASS_RGB * (1 - haze) + SKY_RGB * haze, SKY_RGB).astype(np.uint8)
+    image = _sky_and_ground(tuple(k.ravel()), tuple(rot[2]), float(cam_pos[2]), (h, w)).copy()
     world_to_cam_rot, world_to_cam_t = rot.T, -rot.T @ cam_pos
     near = np.linalg.norm(ground.centres_xy - cam_pos[:2], axis=1) < DRAW_RANGE_M
     quads_cam = ground.quads[near] @ world_to_cam_rot.T + world_to_cam_t
-    for quad, colour in zip(quads_cam, ground.colours[near]):
-        if quad[:, 2].max() >= NEAR_M:
-            _fill(image, quad, k, colour)
+    visible = _may_be_visible(quads_cam, k, image_hw)
+    for quad, colour in zip(quads_cam[visible], ground.colours[near][visible]):
+        _fill(image, quad, k, colour)
     distance = np.linalg.norm(centres - cam_pos, axis=1)
     for b in np.argsort(-distance):
         if distance[b] > DRAW_RANGE_M:
             continue
         corners = box_corners(centres[b], sizes_wlh[b], yaws[b])
         corners_cam = corners @ world_to_cam_rot.T + world_to_cam_t
+        if not _may_be_visible(corners_cam[None], k, image_hw)[0]:
+            continue
         c, s = np.cos(yaws[b]), np.sin(yaws[b])
         normals = _FACE_NORMALS_LOCAL @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]).T
         base = np.array(CATEGORY_RGB.get(categories[b], (160, 160, 160)), dtype=np.float64)

@@ -48,7 +48,11 @@ class RoadPath:
 
 @dataclass(frozen=True)
 class Agent:
-    """A box agent on the road: s(t) = s0 +- speed * t at fixed offset d; heading flipped if oncoming."""
+    """A box agent on the road: s(t) = s0 +- speed * t at fixed offset d; heading flipped if oncoming.
+
+    With ``depart_t_s`` it also pulls away at that time, accelerating at ``depart_accel_mps2`` up to
+    ``depart_speed_mps`` more than its base speed (a stopped car that drives on).
+    """
 
     name: str
     category: str
@@ -57,10 +61,20 @@ class Agent:
     d_m: float
     speed_mps: float
     oncoming: bool = False
+    depart_t_s: float | None = None
+    depart_speed_mps: float = 0.0
+    depart_accel_mps2: float = 1.5
 
     def s_at(self, t_s: np.ndarray) -> np.ndarray:
         direction = -1.0 if self.oncoming else 1.0
-        return self.s0_m + direction * self.speed_mps * np.asarray(t_s)
+        t = np.asarray(t_s, dtype=np.float64)
+        travelled = self.speed_mps * t
+        if self.depart_t_s is not None:
+            ramp_s = self.depart_speed_mps / self.depart_accel_mps2
+            tau = np.clip(t - self.depart_t_s, 0.0, ramp_s)
+            cruise = np.maximum(t - self.depart_t_s - ramp_s, 0.0)
+            travelled = travelled + 0.5 * self.depart_accel_mps2 * tau**2 + self.depart_speed_mps * cruise
+        return self.s0_m + direction * travelled
 
 
 @dataclass(frozen=True)
@@ -149,8 +163,12 @@ def make_scenario(kind: str, rng: np.random.Generator, duration_s: float) -> Sce
     ego = Ego(v0)
     obstacle_s = v0 * duration_s * 0.45 + 15.0
     if kind == "stop":
-        # A car stopped in the ego lane: the ego brakes to halt 6 m behind its rear bumper.
-        agents.append(Agent("stopped_car", "vehicle.car", _CAR, obstacle_s, 0.0, 0.0))
+        # A car stopped in the ego lane: the ego brakes to halt 6 m behind its rear bumper. The car drives
+        # on 1 s after the scene ends, so a closed loop run past the scene can complete the route.
+        agents.append(
+            Agent("stopped_car", "vehicle.car", _CAR, obstacle_s, 0.0, 0.0, depart_t_s=duration_s + 1.0,
+                  depart_speed_mps=v0)
+        )
         ego = Ego(v0, stop_s_m=obstacle_s - _CAR[1] / 2 - 6.0)
     elif kind == "swerve":
         # A parked truck blocks the ego lane: the ego passes it in the (empty) oncoming lane.

@@ -161,11 +161,15 @@ def generate(out_dir: str | Path, config: SynthConfig | None = None) -> Path:
     return out
 
 
-def _write_scene(out: Path, tables: _Tables, config: SynthConfig, index: int) -> None:
+def scene_scenario(config: SynthConfig, index: int) -> Scenario:
+    """The world of scene ``index`` of the set ``config`` describes (its kind cycles with index and seed)."""
     rng = np.random.default_rng([config.seed, index])
     kind = KINDS[(index + config.seed) % len(KINDS)]
-    duration = (config.keyframes_per_scene - 1) * KEYFRAME_PERIOD_S
-    scenario = make_scenario(kind, rng, duration)
+    return make_scenario(kind, rng, (config.keyframes_per_scene - 1) * KEYFRAME_PERIOD_S)
+
+
+def _write_scene(out: Path, tables: _Tables, config: SynthConfig, index: int) -> None:
+    scenario = scene_scenario(config, index)
     name = f"synth-{index:04d}"
     log_token, map_token = tables.token(name, "log"), tables.token(name, "map")
     tables.add(
@@ -234,7 +238,7 @@ def _write_scene(out: Path, tables: _Tables, config: SynthConfig, index: int) ->
             "first_sample_token": samples[0]["token"],
             "last_sample_token": samples[-1]["token"],
             "name": name,
-            "description": f"synthetic {kind}",
+            "description": f"synthetic {scenario.kind}",
         },
     )
 
