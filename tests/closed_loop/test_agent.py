@@ -14,6 +14,9 @@ from vlga.closed_loop.control import VehicleControl
 from vlga.closed_loop.geo import GeoReference, compass_to_yaw, world_to_vlga
 from vlga.config import ConfigError
 
+# The look-alike control is asserted here; tests/closed_loop/test_control.py covers the real one.
+pytestmark = pytest.mark.usefixtures("without_carla")
+
 GEO = GeoReference(lat_ref=42.0, lon_ref=2.0)
 EGO_XY = np.array([100.0, 50.0])
 EGO_YAW_DEG = 30.0

@@ -11,6 +11,9 @@ from vlga.cli import main
 from vlga.closed_loop import VLGAAgent
 from vlga.closed_loop.control import VehicleControl
 
+# The look-alike control is asserted here; tests/closed_loop/test_control.py covers the real one.
+pytestmark = pytest.mark.usefixtures("without_carla")
+
 CONFIGS = Path(__file__).parents[2] / "configs"
 
 

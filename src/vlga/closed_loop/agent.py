@@ -22,9 +22,11 @@ from vlga.closed_loop.geo import GeoReference, compass_to_yaw, world_to_vlga
 from vlga.closed_loop.observation import model_batch, rig_calibration
 from vlga.closed_loop.pid import ControlOutput, TrajectoryController
 from vlga.closed_loop.planner import Planner, load_planner
+from vlga.closed_loop.rigs import RIGS
 from vlga.closed_loop.route import RouteFollower
 from vlga.closed_loop.sensors import SensorFrame, read_sensors, sensor_specs
 from vlga.conventions.horizon import NUM_FUTURE_STEPS
+from vlga.conventions.rig import CAMERAS
 from vlga.data.bench2drive.commands import b2d_command_index, three_way_command
 from vlga.data.bench2drive.frames import CARLA_TO_VLGA
 
@@ -44,25 +46,39 @@ class VLGAAgent(AutonomousAgent):
     cfg: AgentConfig
     planner: Planner
     last_output: ControlOutput | None
+    #: The last plan, (6, 2) m in the vlga LIDAR frame at the GNSS mount; None before the first tick.
+    planned_trajectory: np.ndarray | None
+    #: Cameras read from ``input_data``, in batch order.
+    camera_names: tuple[str, ...] = CAMERAS
 
     def setup(self, path_to_conf_file: str) -> None:
-        self.track = Track.SENSORS
         config_path = path_to_conf_file
         if os.environ.get("IS_BENCH2DRIVE"):
             config_path = config_path.split("+")[0]
-        self.cfg = load_agent_config(config_path)
-        self.device = torch.device(self.cfg.device)
-        self.planner = load_planner(self.cfg.planner_config, self.cfg.checkpoint)
-        self.controller = TrajectoryController(self.cfg.controller)
-        self.intrinsics, self.cam_to_lidar = rig_calibration(self.cfg.image_size)
+        self.configure(load_agent_config(config_path))
+
+    def configure(self, cfg: AgentConfig) -> None:
+        """Everything ``setup`` does once the config is read."""
+        self.track = Track.SENSORS
+        self.cfg = cfg
+        self.device = torch.device(cfg.device)
+        self.rig = RIGS[cfg.rig]
+        self.planner = self._load_planner()
+        self.controller = TrajectoryController(cfg.controller)
+        self.intrinsics, self.cam_to_lidar = rig_calibration(cfg.image_size, self.rig)
         self.history = EgoHistory()
         self.route: RouteFollower | None = None
         self.geo: GeoReference | None = None
         self.yaw = 0.0
         self.last_output = None
+        self.planned_trajectory = None
+
+    def _load_planner(self) -> Planner:
+        """The trained policy the config names; a baseline agent overrides this."""
+        return load_planner(self.cfg.planner_config, self.cfg.checkpoint)
 
     def sensors(self) -> list[dict[str, Any]]:
-        return sensor_specs()
+        return sensor_specs(self.rig, cameras=bool(self.camera_names))
 
     def _start_route(self) -> None:
         """Route points from the world-coordinate plan; its first GNSS/world pair fixes the geo-reference."""
@@ -96,7 +112,7 @@ class VLGAAgent(AutonomousAgent):
     def run_step(self, input_data: dict[str, Any], timestamp: float) -> Any:
         if self.route is None:
             self._start_route()
-        frame = read_sensors(input_data, self.cfg.image_size, self.cfg.jpeg_quality)
+        frame = read_sensors(input_data, self.cfg.image_size, self.cfg.jpeg_quality, self.camera_names)
         xy = self.geo.to_xy(frame.lat, frame.lon)
         if not math.isnan(frame.compass):
             self.yaw = compass_to_yaw(frame.compass)
@@ -108,7 +124,8 @@ class VLGAAgent(AutonomousAgent):
         batch = model_batch(frame.images, self.intrinsics, self.cam_to_lidar, past, past_mask, velocity,
                             accel, yaw_rate, three_way_command(road_option), b2d_command_index(road_option),
                             target, self.device)
-        self.last_output = self.controller.step(self._plan(batch), frame.speed, target)
+        self.planned_trajectory = self._plan(batch)
+        self.last_output = self.controller.step(self.planned_trajectory, frame.speed, target)
         return make_control(self.last_output.steer, self.last_output.throttle, self.last_output.brake)
 
     def destroy(self) -> None:

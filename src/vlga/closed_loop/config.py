@@ -6,6 +6,7 @@ Example::
     planner_config: configs/model/vlga_base.yaml    # relative paths are relative to this file
     ego_status_source: none                   # sensors | none | predicted
     dtype: bfloat16                           # bfloat16 | float32
+    rig: bench2drive                          # bench2drive | synth (vlga.closed_loop.rigs.RIGS)
     controller: {turn: {kp: 0.75, ki: 0.75, kd: 0.3, window: 40}}
 """
 
@@ -18,6 +19,7 @@ from pathlib import Path
 import yaml
 
 from vlga.closed_loop.pid import ControllerConfig
+from vlga.closed_loop.rigs import RIGS
 from vlga.config import ConfigError, from_dict
 
 #: ``sensors``: measured speed / IMU fill the ego status. ``none`` / ``predicted``: the ego-status keys are
@@ -29,13 +31,16 @@ DTYPES = ("bfloat16", "float32")
 
 @dataclass(frozen=True)
 class AgentConfig:
-    """Everything ``VLGAAgent.setup`` reads. ``image_size`` is the model's (H, W)."""
+    """Everything ``VLGAAgent.setup`` reads. ``image_size`` is the model's (H, W); ``rig`` names the cameras
+    the agent requests (and the calibration it gives the model); ``jpeg_quality`` re-encodes each frame as
+    the training images were stored (Bench2Drive 20, the synthetic demo set 90; 0 disables)."""
 
     checkpoint: str
     planner_config: str | None = None  # the model YAML; needed for a .safetensors export, not for a .ckpt
     ego_status_source: str = "sensors"
     dtype: str = "bfloat16"
     device: str = "cuda"
+    rig: str = "bench2drive"
     image_size: tuple[int, int] = (544, 960)
     jpeg_quality: int = 20
     route_min_distance_m: float = 4.0
@@ -63,6 +68,8 @@ def load_agent_config(path: str | Path) -> AgentConfig:
     if cfg.ego_status_source not in EGO_STATUS_SOURCES:
         raise ConfigError(f"{path}.ego_status_source: '{cfg.ego_status_source}' is not one of "
                           f"{', '.join(EGO_STATUS_SOURCES)}")
+    if cfg.rig not in RIGS:
+        raise ConfigError(f"{path}.rig: '{cfg.rig}' is not one of {', '.join(RIGS)}")
     if cfg.dtype not in DTYPES:
         raise ConfigError(f"{path}.dtype: '{cfg.dtype}' is not one of {', '.join(DTYPES)}")
     return cfg

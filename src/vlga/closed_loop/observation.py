@@ -5,19 +5,19 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from vlga.closed_loop.rigs import Rig
 from vlga.conventions.rig import CAMERAS
 from vlga.data.bench2drive.frames import cam_to_lidar
-from vlga.data.bench2drive.rig import B2D_CAMERAS, B2D_LIDAR
 from vlga.data.images import scale_intrinsics
 
 
-def rig_calibration(image_hw: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+def rig_calibration(image_hw: tuple[int, int], rig: Rig) -> tuple[np.ndarray, np.ndarray]:
     """(6, 3, 3) intrinsics at ``image_hw`` and (6, 4, 4) camera -> LIDAR of the agent's rig, float32."""
     ks, extrinsics = [], []
     for cam in CAMERAS:
-        spec = B2D_CAMERAS[cam]
+        spec = rig.cameras[cam]
         ks.append(scale_intrinsics(spec.intrinsics(), (spec.height, spec.width), image_hw))
-        extrinsics.append(cam_to_lidar(spec.mount.matrix(), B2D_LIDAR.matrix()))
+        extrinsics.append(cam_to_lidar(spec.mount.matrix(), rig.lidar.matrix()))
     return np.stack(ks).astype(np.float32), np.stack(extrinsics).astype(np.float32)
 
 

@@ -1,33 +1,36 @@
 """The agent's sensor suite and the decoding of the leaderboard's ``input_data`` dict.
 
-Cameras are the Bench2Drive dataset rig (1600 x 900). GNSS and IMU sit at the LiDAR mount, so a GNSS
-fix *is* the position of the LiDAR origin that every trajectory is expressed in.
+Cameras are one of ``vlga.closed_loop.rigs.RIGS`` (by default the Bench2Drive dataset rig, 1600 x 900).
+GNSS and IMU sit at the rig's LiDAR mount, so a GNSS fix *is* the position of the LiDAR origin that every
+trajectory is expressed in.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Sequence
 from typing import Any
 
 import cv2
 import numpy as np
 
+from vlga.closed_loop.rigs import RIGS, Rig
 from vlga.conventions.rig import CAMERAS
-from vlga.data.bench2drive.rig import B2D_CAMERAS, B2D_LIDAR
 
 GNSS_ID, IMU_ID, SPEED_ID = "GPS", "IMU", "SPEED"
 
 
-def sensor_specs() -> list[dict[str, Any]]:
-    """Leaderboard sensor definitions: six RGB cameras, IMU (20 Hz), GNSS, speedometer (20 Hz)."""
+def sensor_specs(rig: Rig = RIGS["bench2drive"], cameras: bool = True) -> list[dict[str, Any]]:
+    """Leaderboard sensor definitions: the rig's six RGB cameras (unless ``cameras`` is False), IMU (20 Hz),
+    GNSS, speedometer (20 Hz)."""
     specs: list[dict[str, Any]] = [
         {"type": "sensor.camera.rgb", "id": cam, "x": spec.mount.x, "y": spec.mount.y, "z": spec.mount.z,
          "roll": 0.0, "pitch": 0.0, "yaw": spec.mount.yaw_deg, "width": spec.width, "height": spec.height,
          "fov": spec.fov_deg}
-        for cam, spec in B2D_CAMERAS.items()
+        for cam, spec in (rig.cameras.items() if cameras else ())
     ]
-    at_lidar = {"x": B2D_LIDAR.x, "y": B2D_LIDAR.y, "z": B2D_LIDAR.z, "roll": 0.0, "pitch": 0.0, "yaw": 0.0}
+    at_lidar = {"x": rig.lidar.x, "y": rig.lidar.y, "z": rig.lidar.z, "roll": 0.0, "pitch": 0.0, "yaw": 0.0}
     specs.append({"type": "sensor.other.imu", "id": IMU_ID, "sensor_tick": 0.05, **at_lidar})
     specs.append({"type": "sensor.other.gnss", "id": GNSS_ID, "sensor_tick": 0.01, **at_lidar})
     specs.append({"type": "sensor.speedometer", "id": SPEED_ID, "reading_frequency": 20})
@@ -38,7 +41,7 @@ def sensor_specs() -> list[dict[str, Any]]:
 class SensorFrame:
     """One tick of decoded sensors.
 
-    ``images`` (6, 3, H, W) uint8 RGB in vlga camera order; ``lat``/``lon`` degrees; ``compass`` rad (NaN when
+    ``images`` (V, 3, H, W) uint8 RGB in vlga camera order (V = 6, or 0 for an agent without cameras); ``lat``/``lon`` degrees; ``compass`` rad (NaN when
     the IMU had none); ``accel`` (3,) m/s^2 and ``gyro`` (3,) rad/s in the CARLA ego frame; ``speed`` m/s.
     """
 
@@ -75,9 +78,11 @@ def camera_image(bgra: np.ndarray, image_hw: tuple[int, int], jpeg_quality: int)
     return np.ascontiguousarray(bgr[:, :, ::-1].transpose(2, 0, 1))
 
 
-def read_sensors(input_data: dict[str, Any], image_hw: tuple[int, int], jpeg_quality: int) -> SensorFrame:
-    """Decode the leaderboard's ``{id: (frame, data)}`` dict."""
-    images = np.stack([camera_image(_payload(input_data, cam), image_hw, jpeg_quality) for cam in CAMERAS])
+def read_sensors(input_data: dict[str, Any], image_hw: tuple[int, int], jpeg_quality: int,
+                 cameras: Sequence[str] = CAMERAS) -> SensorFrame:
+    """Decode the leaderboard's ``{id: (frame, data)}`` dict; ``images`` holds ``cameras`` in that order."""
+    images = np.stack([camera_image(_payload(input_data, cam), image_hw, jpeg_quality) for cam in cameras]
+                      ) if cameras else np.zeros((0, 3, *image_hw), dtype=np.uint8)
     gnss = np.asarray(_payload(input_data, GNSS_ID), dtype=np.float64)
     imu = np.asarray(_payload(input_data, IMU_ID), dtype=np.float64)
     if gnss.shape[0] < 2 or imu.shape != (7,):
