@@ -16,6 +16,7 @@ TOOLS: dict[str, str] = {
     "export": "vlga.cli:export_main",
     "visualize": "vlga.cli:visualize_main",
     "b2d-score": "vlga.closed_loop.b2d_score:main",
+    "drive": "vlga.sim.drive:main",
 }
 USAGE = f"usage: vlga {{{','.join(LIGHTNING + tuple(TOOLS))}}} ... (vlga COMMAND --help for details)"
 

@@ -1,0 +1,122 @@
+"""`vlga drive` end to end: deterministic runs, the leaderboard schema `vlga b2d-score` reads, videos, and a
+closed-loop smoke test of VLGAAgent with the tiny model."""
+
+import json
+import re
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from vlga.checkpoints import export_safetensors
+from vlga.cli import main
+from vlga.policy import VLGAPolicy, load_policy_config
+from vlga.sim.drive import drive, success
+from vlga.sim.routes import make_route
+
+CONFIGS = Path(__file__).parents[2] / "configs"
+
+
+def _without_wall_clock(data):
+    """Results minus what measures the machine rather than the drive."""
+    records = []
+    for r in data["_checkpoint"]["records"]:
+        meta = {k: v for k, v in r["meta"].items() if k not in ("duration_system", "run_step_ms")}
+        records.append({**r, "meta": meta})
+    return records
+
+
+def test_runs_are_deterministic_per_seed(tmp_path):
+    def run(seed, name):
+        return drive("constant-velocity", 2, seed=seed, keyframes=8, out=tmp_path / name, progress=False,
+                     max_ticks=150)
+
+    a, b = run(4, "a"), run(4, "b")
+    assert _without_wall_clock(a) == _without_wall_clock(b)
+    for r in a["_checkpoint"]["records"]:
+        name = f"{r['save_name']}/metric_info.json"
+        assert (tmp_path / "a" / name).read_text() == (tmp_path / "b" / name).read_text()
+    other = run(5, "c")
+    assert _without_wall_clock(other) != _without_wall_clock(a)
+    assert make_route(0, 4, 8).scenario != make_route(0, 5, 8).scenario
+
+
+def _b2d_score(capsys, *args):
+    capsys.readouterr()
+    assert main(["b2d-score", *map(str, args)]) == 0
+    out = capsys.readouterr().out
+    row = [line for line in out.splitlines() if line.startswith("VLGA (Ours)")][0]
+    return [None if c.strip() == "--" else float(c) for c in row.split("|")[1:]]
+
+
+def test_b2d_score_reads_drive_output_unchanged(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["drive", "--agent", "privileged", "--routes", "3", "--keyframes", "8", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    data = json.loads((out / "results.json").read_text())
+    records = data["_checkpoint"]["records"]
+    assert data["entry_status"] == "Finished" and data["_checkpoint"]["progress"] == [3, 3]
+    assert [r["route_id"] for r in records] == [f"RouteScenario_{i}_rep0" for i in range(3)]
+    for r in records:
+        assert set(r["scores"]) == {"score_route", "score_penalty", "score_composed"}
+        assert r["scores"]["score_composed"] == pytest.approx(r["scores"]["score_route"] * r["scores"]["score_penalty"])
+    gr = data["_checkpoint"]["global_record"]
+    ds = sum(r["scores"]["score_composed"] for r in records) / 3
+    assert gr["scores_mean"]["score_composed"] == pytest.approx(ds, abs=1e-6)
+    assert data["labels"][0] == "Avg. driving score" and float(data["values"][0]) == gr["scores_mean"]["score_composed"]
+
+    _, b2d_ds, b2d_sr, efficiency, comfort = _b2d_score(capsys, out / "results.json", "--total-routes", "3",
+                                                        "--metric-dir", out)
+    assert b2d_ds == pytest.approx(ds, abs=0.01)
+    assert b2d_sr == pytest.approx(100.0 * sum(map(success, records)) / 3, abs=0.01)
+    assert re.search(rf"Driving Score {b2d_ds:.2f}", printed)  # vlga drive's own summary agrees
+    assert efficiency is not None and comfort is not None and 0.0 <= comfort <= 100.0
+
+
+def test_video_has_a_frame_per_tick(tmp_path):
+    out = tmp_path / "run"
+    data = drive("privileged", 1, seed=0, keyframes=3, out=out, video=True, progress=False)
+    record = data["_checkpoint"]["records"][0]
+    video = cv2.VideoCapture(str(out / record["save_name"] / "video.mp4"))
+    assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == record["meta"]["ticks"]
+    ok, frame = video.read()
+    assert ok and frame.shape == (448, 1200 + 448, 3) and frame.std() > 10
+
+
+def test_bad_agent_or_existing_results_fail_with_one_line(tmp_path, capsys):
+    assert main(["drive", "--agent", "nonexistent.yaml", "--routes", "1", "--out", str(tmp_path)]) == 2
+    assert "nonexistent.yaml" in capsys.readouterr().err
+    (tmp_path / "results.json").write_text("keep me")
+    assert main(["drive", "--agent", "privileged", "--routes", "1", "--out", str(tmp_path)]) == 2
+    assert "results.json: results are already there" in capsys.readouterr().err
+    assert (tmp_path / "results.json").read_text() == "keep me"
+
+
+@pytest.fixture(scope="module")
+def tiny_agent_config(tmp_path_factory):
+    """A VLGAAgent config for the tiny model (random weights, exported), seeing the synthetic rig."""
+    root = tmp_path_factory.mktemp("tiny_agent")
+    torch.manual_seed(0)
+    export_safetensors(VLGAPolicy(load_policy_config(str(CONFIGS / "model/tiny.yaml"))), root / "tiny.safetensors")
+    path = root / "agent.yaml"
+    path.write_text(f"checkpoint: tiny.safetensors\nplanner_config: {CONFIGS / 'model/tiny.yaml'}\nrig: synth\n"
+                    "image_size: [96, 192]\njpeg_quality: 90\ndevice: cpu\ndtype: float32\n")
+    return path
+
+
+def test_closed_loop_smoke_vlga_agent_with_the_tiny_model(tmp_path, tiny_agent_config, capsys):
+    out = tmp_path / "run"
+    assert main(["drive", "--agent", str(tiny_agent_config), "--routes", "2", "--keyframes", "3",
+                 "--max-ticks", "6", "--out", str(out)]) == 0
+    data = json.loads((out / "results.json").read_text())
+    assert data["sensors"].count("carla_camera") == 6 and "carla_gnss" in data["sensors"]
+    for record in data["_checkpoint"]["records"]:
+        assert 1 <= record["meta"]["ticks"] <= 6 and record["meta"]["run_step_ms"]["median"] > 0
+        assert record["status"] in ("Completed", "Perfect", "Failed - TickRuntime") or record["status"].startswith(
+            "Failed - Agent")
+        assert not record["status"].endswith("crashed")
+        states = json.loads((out / record["save_name"] / "metric_info.json").read_text())
+        assert all(np.isfinite(v).all() for s in states.values() for v in s.values())
+    _b2d_score(capsys, out / "results.json", "--total-routes", "2")
