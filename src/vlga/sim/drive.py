@@ -174,7 +174,8 @@ def summary(data: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="vlga drive", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="vlga drive", description="Drive an agent through the embedded routes as the "
+                                "CARLA leaderboard calls it, and score it like Bench2Drive.")
     p.add_argument("--agent", required=True, help=f"{' | '.join(BUILTIN_AGENTS)} | AGENT_CONFIG.yaml (VLGAAgent)")
     p.add_argument("--routes", type=int, default=20, help="number of routes (route i is scene synth-i)")
     p.add_argument("--seed", type=int, default=0, help="scene seed, as `vlga synth --seed`")
@@ -185,8 +186,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-ticks", type=int, default=MAX_TICKS,
                    help=f"stop a route after this many 20 Hz ticks (Bench2Drive: {MAX_TICKS})")
     args = p.parse_args(argv)
-    if args.routes < 1:
-        raise ValueError(f"--routes must be at least 1, got {args.routes}")
+    if args.routes < 1 or args.max_ticks < 1:
+        raise ValueError(f"--routes and --max-ticks must be at least 1, got {args.routes} and {args.max_ticks}")
     try:
         data = drive(args.agent, args.routes, args.seed, args.keyframes, args.out, args.video,
                      max_ticks=args.max_ticks)
