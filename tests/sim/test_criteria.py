@@ -123,3 +123,23 @@ def test_driving_away_from_the_route_is_a_deviation():
     x, y = (float(v.split("=")[1]) for v in where.split("(")[1].split(",")[:2])
     assert np.min(np.linalg.norm(route.xy * [1, -1] - [x, y], axis=1)) > 25.0
     assert record["scores"]["score_route"] < 100.0
+
+
+def test_collisions_are_counted_as_the_leaderboard_counts_them():
+    from vlga.sim.world import Contact
+
+    route = make_route(KINDS.index("follow"), seed=0, keyframes=20)
+    world, criteria = SimWorld(route), RouteCriteria(route)
+
+    def contact_at(t, x, agent, speed=3.0):
+        world.time_s, world.ego = t, replace(world.ego, x_m=x, y_m=0.0)
+        criteria._collisions(world, [Contact(agent, speed)])
+
+    contact_at(1.0, 10.0, agent=0)
+    contact_at(2.0, 12.0, agent=1)  # within 5 m of the last collision: the same collision
+    contact_at(3.0, 18.0, agent=0)  # the same agent within 5 s: the same collision
+    contact_at(4.0, 30.0, agent=2, speed=0.05)  # standing: not the ego's fault
+    contact_at(7.0, 40.0, agent=0)  # 6 s later, far away: a new collision
+    assert route.scenario.agents[0].category == "vehicle.car"
+    assert [k for k, v in criteria.events.items() for _ in v] == [COLLISION_VEHICLE, COLLISION_VEHICLE]
+    assert criteria.penalty() == pytest.approx(0.6**2)

@@ -112,13 +112,14 @@ class RouteCriteria:
         self._deviation_index = 0
         self._out_of_route_m = 0.0
         self._total_m = self._wrong_m = 0.0
-        self._last_collision: tuple[int | None, float, np.ndarray] | None = None
+        self._collision_agent: int | None = None  # forgotten COLLISION_ID_TIME_S after the collision
+        self._collision_s = 0.0
+        self._collision_xy: np.ndarray | None = None  # forgotten once the ego is COLLISION_RADIUS_M away
         self._last_moving_s: float | None = None
         self._checkpoint_m = self.cumulative_m[-1] / MIN_SPEED_CHECKPOINTS
         self._checkpoint_from_m = 0.0
         self._speed_sums = [0.0, 0.0, 0]  # ego speed, background speed, samples
         self._timeout_s = TIMEOUT_MIN_S
-        self._timed_out = False
 
     @property
     def done(self) -> bool:
@@ -165,21 +166,20 @@ class RouteCriteria:
                 f"({round(self.outside_percent, 2)}% of the completed route)"]
 
     def _collisions(self, world: SimWorld, contacts: list[Contact]) -> None:
+        """A contact counts unless it is the last collision's agent within 5 s, or within 5 m of the last
+        collision, or the ego was (nearly) standing."""
         xy, t = world.ego.xy, world.time_s
-        if self._last_collision is not None:
-            agent, when, where = self._last_collision
-            if agent is not None and t - when > COLLISION_ID_TIME_S:
-                agent = None
-            self._last_collision = (agent, when, where)
+        if self._collision_xy is not None and np.linalg.norm(xy - self._collision_xy) > COLLISION_RADIUS_M:
+            self._collision_xy = None
+        if self._collision_agent is not None and t - self._collision_s > COLLISION_ID_TIME_S:
+            self._collision_agent = None
         for contact in contacts:
-            if self._last_collision is not None:
-                agent, _, where = self._last_collision
-                if agent == contact.agent or np.linalg.norm(xy - where) <= COLLISION_RADIUS_M:
-                    continue
+            if contact.agent == self._collision_agent or self._collision_xy is not None:
+                continue
             if contact.ego_speed_mps < COLLISION_MIN_SPEED_MPS:
                 continue
             type_id = _agent_type_id(world.categories[contact.agent])
-            self._last_collision = (contact.agent, t, xy.copy())
+            self._collision_agent, self._collision_s, self._collision_xy = contact.agent, t, xy.copy()
             self.events[_collision_kind(type_id)].append(
                 f"Agent collided against object with type={type_id} and id={100 + contact.agent} at {_where(xy)}")
 
