@@ -15,14 +15,26 @@ STAGES = sorted(p.name for p in CONFIGS.glob("*_stage.yaml"))
 MODELS = sorted(p.name for p in (CONFIGS / "model").glob("*.yaml") if p.name.startswith(("tiny", "small", "vlga_")))
 OVERLAYS = sorted(str(p.relative_to(CONFIGS)) for d in ("nuscenes", "bench2drive", "ablation")
                   for p in (CONFIGS / d).glob("*.yaml"))
+AGENTS = sorted(str(p.relative_to(CONFIGS)) for p in (CONFIGS / "agents").glob("*.yaml"))
 
 
 def test_every_yaml_is_covered():
-    covered = set(STAGES) | {f"model/{m}" for m in MODELS} | set(OVERLAYS)
+    covered = set(STAGES) | {f"model/{m}" for m in MODELS} | set(OVERLAYS) | set(AGENTS)
     covered |= {"model/qwen3_vl_tiny.yaml", "model/qwen3_vl_2b.yaml", "model/qwen3_vl_8b.yaml",
                 "model/dvgt2_full.yaml", "data/demo.yaml", "data/nuscenes.yaml", "data/bench2drive.yaml"}
     every = {str(p.relative_to(CONFIGS)) for p in CONFIGS.rglob("*.yaml")}
     assert every <= covered, f"configs without a validating test: {sorted(every - covered)}"
+
+
+@pytest.mark.parametrize("agent", AGENTS)
+def test_agent_config_validates_and_names_the_demo_run(agent):
+    from vlga.closed_loop.config import load_agent_config
+
+    cfg = load_agent_config(CONFIGS / agent)
+    # Run from the repository root, the demo chain's joint stage writes runs/joint_stage.
+    joint = parse_only(["--config", str(CONFIGS / "joint_stage.yaml")]).trainer.logger.init_args
+    assert Path(cfg.checkpoint).resolve() == (CONFIGS.parent / joint.save_dir / joint.name).resolve()
+    assert cfg.rig == "synth" and cfg.device == "cpu"
 
 
 def parse_only(args: list[str]):

@@ -6,5 +6,5 @@ rig: synth
 image_size: [96, 192]
 jpeg_quality: 90
 ego_status_source: sensors
-dtype: bfloat16
+dtype: float32                # bfloat16 plans ~25 % slower on a CPU without native bf16 (measured)
 device: cpu
