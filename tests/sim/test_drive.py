@@ -2,7 +2,6 @@
 closed-loop smoke test of VLGAAgent with the tiny model."""
 
 import json
-import re
 from pathlib import Path
 
 import cv2
@@ -43,12 +42,10 @@ def test_runs_are_deterministic_per_seed(tmp_path):
     assert make_route(0, 4, 8).scenario != make_route(0, 5, 8).scenario
 
 
-def _b2d_score(capsys, *args):
-    capsys.readouterr()
-    assert main(["b2d-score", *map(str, args)]) == 0
-    out = capsys.readouterr().out
-    row = [line for line in out.splitlines() if line.startswith("VLGA (Ours)")][0]
-    return [None if c.strip() == "--" else float(c) for c in row.split("|")[1:]]
+def _b2d_score(tmp_path, *args):
+    """`vlga b2d-score` on drive output, its Tab. 3 figures as it writes them with --json."""
+    assert main(["b2d-score", *map(str, args), "--json", str(tmp_path / "scores.json")]) == 0
+    return json.loads((tmp_path / "scores.json").read_text())["tab3"]
 
 
 def test_b2d_score_reads_drive_output_unchanged(tmp_path, capsys):
@@ -67,12 +64,12 @@ def test_b2d_score_reads_drive_output_unchanged(tmp_path, capsys):
     assert gr["scores_mean"]["score_composed"] == pytest.approx(ds, abs=1e-6)
     assert data["labels"][0] == "Avg. driving score" and float(data["values"][0]) == gr["scores_mean"]["score_composed"]
 
-    _, b2d_ds, b2d_sr, efficiency, comfort = _b2d_score(capsys, out / "results.json", "--total-routes", "3",
-                                                        "--metric-dir", out)
-    assert b2d_ds == pytest.approx(ds, abs=0.01)
-    assert b2d_sr == pytest.approx(100.0 * sum(map(success, records)) / 3, abs=0.01)
-    assert re.search(rf"Driving Score {b2d_ds:.2f}", printed)  # vlga drive's own summary agrees
-    assert efficiency is not None and comfort is not None and 0.0 <= comfort <= 100.0
+    tab3 = _b2d_score(tmp_path, out / "results.json", "--total-routes", "3", "--metric-dir", out)
+    assert tab3["Driving Score"] == pytest.approx(ds, abs=1e-6)
+    assert tab3["Success Rate (%)"] == pytest.approx(100.0 * sum(map(success, records)) / 3, abs=1e-6)
+    assert f"Driving Score {ds:.2f}" in printed  # vlga drive's own summary agrees
+    # Efficiency from the minimum-speed messages, Comfortness from the metric_info.json files.
+    assert tab3["Efficiency"] is not None and 0.0 <= tab3["Comfortness"] <= 100.0
 
 
 def test_video_has_a_frame_per_tick(tmp_path):
@@ -106,7 +103,7 @@ def tiny_agent_config(tmp_path_factory):
     return path
 
 
-def test_closed_loop_smoke_vlga_agent_with_the_tiny_model(tmp_path, tiny_agent_config, capsys):
+def test_closed_loop_smoke_vlga_agent_with_the_tiny_model(tmp_path, tiny_agent_config):
     out = tmp_path / "run"
     assert main(["drive", "--agent", str(tiny_agent_config), "--routes", "2", "--keyframes", "3",
                  "--max-ticks", "6", "--out", str(out)]) == 0
@@ -119,4 +116,5 @@ def test_closed_loop_smoke_vlga_agent_with_the_tiny_model(tmp_path, tiny_agent_c
         assert not record["status"].endswith("crashed")
         states = json.loads((out / record["save_name"] / "metric_info.json").read_text())
         assert all(np.isfinite(v).all() for s in states.values() for v in s.values())
-    _b2d_score(capsys, out / "results.json", "--total-routes", "2")
+    assert _b2d_score(tmp_path, out / "results.json", "--total-routes", "2")["Driving Score"] == pytest.approx(
+        sum(r["scores"]["score_composed"] for r in data["_checkpoint"]["records"]) / 2, abs=1e-6)
