@@ -20,8 +20,7 @@ AGENTS = sorted(str(p.relative_to(CONFIGS)) for p in (CONFIGS / "agents").glob("
 
 def test_every_yaml_is_covered():
     covered = set(STAGES) | {f"model/{m}" for m in MODELS} | set(OVERLAYS) | set(AGENTS)
-    covered |= {"model/qwen3_vl_tiny.yaml", "model/qwen3_vl_2b.yaml", "model/qwen3_vl_8b.yaml",
-                "model/dvgt2_full.yaml", "data/demo.yaml", "data/nuscenes.yaml", "data/bench2drive.yaml"}
+    covered |= {"data/demo.yaml", "data/nuscenes.yaml", "data/bench2drive.yaml"}
     every = {str(p.relative_to(CONFIGS)) for p in CONFIGS.rglob("*.yaml")}
     assert every <= covered, f"configs without a validating test: {sorted(every - covered)}"
 
@@ -41,21 +40,25 @@ def parse_only(args: list[str]):
     """LightningCLI's own parser and validation, without instantiating anything."""
     from lightning.pytorch.cli import LightningCLI
 
-    from vlga.data.datamodule import NuScenesDataModule
+    from vlga.cli import default_data_module
+    from vlga.data.sample_datamodule import SampleDataModule
     from vlga.training.module import VLGAModule
 
     class ParseOnly(LightningCLI):
+        def add_arguments_to_parser(self, parser):
+            default_data_module(parser)
+
         def instantiate_classes(self):
             pass
 
-    return ParseOnly(VLGAModule, NuScenesDataModule, subclass_mode_data=True, args=args, run=False,
+    return ParseOnly(VLGAModule, SampleDataModule, subclass_mode_data=True, args=args, run=False,
                      parser_kwargs={"exit_on_error": False}).config
 
 
 @pytest.mark.parametrize("stage", STAGES)
 def test_stage_config_validates(stage):
     cfg = parse_only(["--config", str(CONFIGS / stage)])
-    assert cfg.model.loss_weights and cfg.trainer.callbacks
+    assert cfg.model.stage.loss_weights and cfg.model.stage.trainable
 
 
 @pytest.mark.parametrize("overlay", OVERLAYS)
@@ -75,8 +78,8 @@ def test_tiny_builds_and_matches_its_policy_schema():
 def meta_policy(name: str) -> VLGAPolicy:
     data = yaml.safe_load((CONFIGS / "model" / name).read_text())
     for spec in data["experts"].values():  # architecture only: no weight files on this machine
-        for key in ("checkpoint", "backbone_checkpoint"):
-            spec["config"].pop(key, None)
+        spec["config"].pop("checkpoint", None)
+        spec["config"].get("backbone", {}).pop("weights", None)
     with torch.device("meta"):
         return VLGAPolicy(from_dict(PolicyConfig, data, name))
 
