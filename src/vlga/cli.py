@@ -18,6 +18,7 @@ TOOLS: dict[str, str] = {
     "visualize": "vlga.cli:visualize_main",
     "b2d-score": "vlga.closed_loop.b2d_score:main",
     "convert-unidrivevla": "vlga.convert.unidrivevla:main",
+    "drive": "vlga.sim.drive:main",
 }
 USAGE = f"usage: vlga {{{','.join(LIGHTNING + tuple(TOOLS))}}} ... (vlga COMMAND --help for details)"
 
