@@ -68,7 +68,8 @@ class SampleBuilder:
         arrays["ego_past_traj"], arrays["ego_past_mask"] = raw.ego_past
         arrays["ego_velocity"], arrays["ego_accel"] = raw.ego_status.velocity, raw.ego_status.accel
         arrays["ego_yaw_rate"] = np.array(raw.ego_status.yaw_rate, dtype=np.float32)
-        arrays["command"] = np.array(driving_command(*raw.ego_future), dtype=np.int64)
+        command = driving_command(*raw.ego_future) if raw.command is None else raw.command
+        arrays["command"] = np.array(command, dtype=np.int64)
         arrays.update(agent_targets(raw.agents, raw.future_agents))
         arrays.update(raw.extras)
         meta = {

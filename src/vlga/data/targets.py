@@ -18,7 +18,9 @@ _OCC_CLASS_IDS = np.array([CLASS_INDEX[c] for c in OCCUPANCY_CLASSES])
 def driving_command(fut_traj_m: np.ndarray, fut_mask: np.ndarray) -> int:
     """(T, 2) future waypoints + (T,) validity -> 0 right (x >= 2 m), 1 left (x <= -2 m), 2 straight.
 
-    Uses the last valid waypoint; with none valid the command is straight.
+    Uses the last valid waypoint; with none valid the command is straight. This is nuScenes' convention
+    (UniAD/VAD); a source that records the route command the policy gets when driving passes that instead
+    (Bench2Drive: `vlga.data.bench2drive.commands.three_way_command`, the agent's mapping).
     """
     valid = np.flatnonzero(fut_mask)
     if valid.size == 0:

@@ -3,7 +3,8 @@
 A sample token is ``<route>/<frame:05d>``; the route folder is its scene token. Keyframes are 0.5 s apart
 (5 frames at the recording's 10 Hz), so the future and past waypoints come from frames ``t + 5k`` and
 ``t - 5k``. Everything is in the frame's LiDAR frame turned right-handed (x right, y forward, z up), as
-nuScenes samples are in LIDAR_TOP. Extra array: ``command_b2d`` (int64, 6-way index, see ``commands.py``).
+nuScenes samples are in LIDAR_TOP. The command is the route's (``command_near`` mapped as the agent maps the
+route it drives, ``commands.py``), not the future trajectory's; extra array: ``command_b2d`` (int64, 6-way).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 from vlga.conventions.horizon import NUM_FUTURE_STEPS, NUM_PAST_STEPS, STEP_S
 from vlga.conventions.rig import CAMERAS
 from vlga.data.bench2drive.boxes import agent_boxes, world_centers
-from vlga.data.bench2drive.commands import b2d_command_index
+from vlga.data.bench2drive.commands import b2d_command_index, three_way_command
 from vlga.data.bench2drive.frames import cam_to_lidar
 from vlga.data.bench2drive.layout import (
     Anno,
@@ -69,6 +70,7 @@ class Bench2DriveSource:
         future = [self._frame(route, t + k * self.step) for k in range(1, NUM_FUTURE_STEPS + 1)]
         past = [self._frame(route, t - k * self.step) for k in range(NUM_PAST_STEPS, 0, -1)]
         previous = past[-1]
+        road_option = self._road_option(anno, path)
         return SourceSample(
             sample_token=sample_token,
             scene_token=route,
@@ -80,7 +82,8 @@ class Bench2DriveSource:
             future_agents=self._future_agents(now, future, w2l),
             cameras=self._cameras(route, t, now),
             points_lidar=self._lidar_points(route, t, now),
-            extras={"command_b2d": np.array(self._b2d_command(anno, path), dtype=np.int64)},
+            command=three_way_command(road_option),
+            extras={"command_b2d": np.array(b2d_command_index(road_option), dtype=np.int64)},
         )
 
     def future_waypoints(self, sample_token: str) -> tuple[np.ndarray, np.ndarray]:
@@ -99,11 +102,14 @@ class Bench2DriveSource:
         return read_anno(path), path
 
     @staticmethod
-    def _b2d_command(anno: Anno, path: Path) -> int:
+    def _road_option(anno: Anno, path: Path) -> int:
+        """The frame's ``command_near`` (a CARLA ``RoadOption`` value), checked."""
+        value = field(anno, "command_near", path)
         try:
-            return b2d_command_index(field(anno, "command_near", path))
+            b2d_command_index(value)
         except (TypeError, ValueError) as exc:
             raise DataError(f"{path}: field 'command_near': {exc}") from None
+        return int(value)
 
     def _cameras(self, route: str, t: int, now: Frame) -> list[CameraView]:
         anno, path = now

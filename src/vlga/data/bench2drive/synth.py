@@ -39,7 +39,8 @@ class SynthRoute:
     start_xy: tuple[float, float] = (100.0, -50.0)
     start_yaw_deg: float = 30.0
     image_hw: tuple[int, int] = (36, 64)
-    command_near: int = 4
+    #: ``RoadOption`` value of every frame, or one per frame.
+    command_near: int | tuple[int, ...] = 4
 
 
 def ego_pose(route: SynthRoute, t_s: float) -> tuple[float, float, float]:
@@ -68,7 +69,8 @@ def write_synth_route(root: str | Path, route: SynthRoute = SynthRoute()) -> Pat
         t = frame / route.frame_rate_hz
         x, y, yaw = ego_pose(route, t)
         ego_to_world = Mount(x, y, 0.0, yaw).matrix()
-        anno = _anno(route, t, ego_to_world, cameras, pedestrian)
+        command = route.command_near if isinstance(route.command_near, int) else route.command_near[frame]
+        anno = _anno(route, t, ego_to_world, cameras, pedestrian, command)
         with gzip.open(folder / "anno" / f"{frame:05d}.json.gz", "wt", encoding="utf-8") as f:
             json.dump(anno, f)
         np.save(folder / "lidar" / f"{frame:05d}.npy", points.astype(np.float32))
@@ -109,7 +111,7 @@ def _box(kind: str, actor: int, center: np.ndarray, extent: tuple[float, float, 
 
 
 def _anno(route: SynthRoute, t: float, ego_to_world: np.ndarray, cameras: dict[str, CameraSpec],
-          pedestrian: np.ndarray) -> dict:
+          pedestrian: np.ndarray, command: int) -> dict:
     x, y, yaw = ego_pose(route, t)
     rate = math.radians(route.yaw_rate_dps)
     lidar_to_ego = B2D_LIDAR.matrix()
@@ -135,10 +137,10 @@ def _anno(route: SynthRoute, t: float, ego_to_world: np.ndarray, cameras: dict[s
         "x": x, "y": y, "theta": math.radians(yaw) + math.pi / 2, "speed": route.speed_mps,
         "throttle": 0.5, "steer": 0.0, "brake": 0.0, "reverse": False,
         "acceleration": [0.0, route.speed_mps * rate, 9.81], "angular_velocity": [0.0, 0.0, rate],
-        "command_near": route.command_near, "command_far": route.command_near,
+        "command_near": command, "command_far": command,
         "x_command_near": float(ahead[0]), "y_command_near": float(ahead[1]),
         "x_command_far": float(ahead[0]), "y_command_far": float(ahead[1]),
-        "x_target": float(ahead[0]), "y_target": float(ahead[1]), "next_command": route.command_near,
+        "x_target": float(ahead[0]), "y_target": float(ahead[1]), "next_command": command,
         "should_brake": False, "only_ap_brake": False, "weather": {},
         "bounding_boxes": boxes, "sensors": sensors,
     }
