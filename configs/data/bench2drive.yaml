@@ -3,8 +3,9 @@
 class_path: vlga.data.bench2drive.datamodule.Bench2DriveDataModule
 init_args:
   root: data/bench2drive
-  # Bench2DriveZoo's route split, e.g. data/splits/bench2drive_base_train_val_split.json of that repository.
-  split_file: data/bench2drive/bench2drive_base_train_val_split.json
+  # Bench2DriveZoo's data/splits/bench2drive_base_train_val_split.json, copied into root (a relative path is
+  # relative to root). It lists the 50 val routes; train is every other route folder under root, as the zoo.
+  split_file: bench2drive_base_train_val_split.json
   train_split: train
   val_split: val
   image_size: [544, 960]        # H, W: 1600x900 -> 960x544 with per-axis intrinsics scaling

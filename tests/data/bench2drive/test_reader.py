@@ -15,6 +15,7 @@ from vlga.data.bench2drive.rig import B2D_CAMERAS
 from vlga.data.bench2drive.synth import SynthRoute, write_synth_route
 from vlga.data.classes import CLASS_INDEX
 from vlga.data.errors import DataError
+from vlga.data.targets import driving_command
 
 HW = (18, 32)
 LIDAR_BEHIND_EGO_M = 0.39
@@ -49,8 +50,8 @@ def test_future_mask_ends_with_the_route(tmp_path):
     assert (sample["occupancy"][:3] <= 1).all()
 
 
-@pytest.mark.parametrize("yaw_rate_dps, command", [(20.0, 0), (-20.0, 1)])
-def test_turning_ego_gives_arc_waypoints_and_turn_command(tmp_path, yaw_rate_dps, command):
+@pytest.mark.parametrize("yaw_rate_dps, trajectory_command", [(20.0, 0), (-20.0, 1)])
+def test_turning_ego_gives_arc_waypoints_and_the_route_command(tmp_path, yaw_rate_dps, trajectory_command):
     v, w = 5.0, math.radians(yaw_rate_dps)
     sample = _dataset(tmp_path, speed_mps=v, yaw_rate_dps=yaw_rate_dps)[5]
     t = 0.5 * np.arange(1, 7)
@@ -58,7 +59,9 @@ def test_turning_ego_gives_arc_waypoints_and_turn_command(tmp_path, yaw_rate_dps
     forward = v / w * np.sin(w * t) + LIDAR_BEHIND_EGO_M * (1 - np.cos(w * t))
     right = v / w * (1 - np.cos(w * t)) - LIDAR_BEHIND_EGO_M * np.sin(w * t)
     np.testing.assert_allclose(sample["ego_fut_traj"].numpy(), np.stack([right, forward], 1), atol=1e-4)
-    assert sample["command"].item() == command
+    # A curve under LANEFOLLOW: the trajectory rule would call it a turn, the route (and the agent) straight.
+    assert driving_command(sample["ego_fut_traj"].numpy(), sample["ego_fut_mask"].numpy()) == trajectory_command
+    assert sample["command"].item() == 2
     # CARLA's clockwise yaw rate becomes CCW-positive; centripetal acceleration points into the turn.
     assert sample["ego_yaw_rate"].item() == pytest.approx(-w, abs=1e-6)
     np.testing.assert_allclose(sample["ego_accel"].numpy(), [v * w, 0.0], atol=1e-5)
@@ -112,6 +115,24 @@ def test_images_are_rgb_at_model_size(tmp_path):
     assert images.shape == (6, 3, *HW) and images.dtype == torch.uint8
     # The synthetic pattern's green channel is 40 * camera index (BGR on disk, RGB here).
     assert abs(int(images[3, 1].float().mean()) - 120) <= 3
+
+
+OFFICIAL_SPLIT = "bench2drive_base_train_val_split.json"
+
+
+def test_official_split_file_lists_val_and_train_is_every_other_route(tmp_path):
+    # The base release's layout: <root>/v1/<Scenario_Town_Route_Weather>/, the zoo's val-only split file.
+    names = [f"v1/Accident_Town03_Route{i}_Weather{i}" for i in range(3)]
+    for name in names:
+        write_synth_route(tmp_path, SynthRoute(name=name, num_frames=6))
+    (tmp_path / OFFICIAL_SPLIT).write_text(json.dumps({"val": [names[1] + "/"]}))
+    train = Bench2DriveDataset(tmp_path, "train", HW, split_file=OFFICIAL_SPLIT)
+    val = Bench2DriveDataset(tmp_path, "val", HW, split_file=str(tmp_path / OFFICIAL_SPLIT))
+    assert train.routes == [names[0], names[2]] and val.routes == [names[1]]
+    with pytest.raises(DataError) as err:
+        Bench2DriveDataset(tmp_path, "test", HW, split_file=OFFICIAL_SPLIT)
+    message = str(err.value)
+    assert "\n" not in message and message.startswith(f"{tmp_path / OFFICIAL_SPLIT}: no split 'test' (has: val")
 
 
 def test_split_file_and_errors(tmp_path):

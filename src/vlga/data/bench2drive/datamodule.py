@@ -10,7 +10,8 @@ from vlga.data.sample_datamodule import SampleDataModule
 class Bench2DriveDataModule(SampleDataModule):
     """``data: {class_path: vlga.data.bench2drive.datamodule.Bench2DriveDataModule, init_args: {...}}``.
 
-    root: dataset root (per-route folders); split_file: Bench2DriveZoo's train/val route split JSON;
+    root: dataset root (per-route folders); split_file: Bench2DriveZoo's route split JSON (relative to root;
+    train = every route not in its ``val`` list);
     image_size (H, W); lidar_sweeps: extra past sweeps in the GT pointmap; sample_stride: frames per sample.
     """
 

@@ -21,8 +21,10 @@ from vlga.data.sample_dataset import SampleDataset
 class Bench2DriveDatasetConfig:
     """Reader settings.
 
-    ``split_file``: Bench2DriveZoo-style JSON ``{split: [route folder relative to root, ...]}``; when None,
-    ``<root>/splits.json`` is used if present, else only ``split="all"`` (every route under root) is valid.
+    ``split_file``: Bench2DriveZoo-style JSON ``{split: [route folder relative to root, ...]}``, a relative
+    path being relative to ``root``; the official file lists only ``val``, and ``train`` is then every other
+    route under root (`layout.read_split`). When None, ``<root>/splits.json`` is used if present, else only
+    ``split="all"`` (every route under root) is valid.
     ``image_size``: (H, W) of ``images``/``pointmap``. ``lidar_sweeps``: earlier sweeps (one per recorded
     frame, motion-compensated) added to the current one for the pointmap. ``sample_stride``: use every n-th
     frame of a route as a sample.
@@ -61,9 +63,9 @@ class Bench2DriveDataset(SampleDataset):
         super().__init__(self.root, self.cfg.image_size, max_boxes=None)
 
     def _select_routes(self) -> list[str]:
-        split_file = Path(self.cfg.split_file) if self.cfg.split_file else self.root / "splits.json"
+        split_file = self.root / (self.cfg.split_file or "splits.json")
         if self.cfg.split_file or split_file.exists():
-            routes = read_split(split_file, self.cfg.split)
+            routes = read_split(split_file, self.cfg.split, self.root)
             missing = [r for r in routes if not (self.root / r / "anno").is_dir()]
             if missing:
                 raise DataError(f"{split_file}: route '{missing[0]}' of split '{self.cfg.split}' has no "

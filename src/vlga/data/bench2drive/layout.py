@@ -95,15 +95,30 @@ def matrix(mapping: Anno, key: str, path: Path, where: str = "",
     return value
 
 
-def read_split(split_file: Path, split: str) -> list[str]:
-    """Route folders of ``split`` from a Bench2DriveZoo-style JSON ``{"train": [...], "val": [...]}``."""
+#: Split names of the official file; it lists ``val`` only, and ``train`` is derived from it.
+TRAIN, VAL = "train", "val"
+
+
+def read_split(split_file: Path, split: str, root: Path) -> list[str]:
+    """Route folders of ``split`` from a Bench2DriveZoo-style JSON ``{"val": [...], ...}``.
+
+    The official file (``bench2drive_base_train_val_split.json``) lists only ``val``; as in the zoo's
+    converter, ``train`` is then every route folder under ``root`` that is not a ``val`` route. A file that
+    lists ``train`` itself is read as written.
+    """
     if not split_file.exists():
         raise DataFileNotFoundError(f"{split_file}: split file not found")
     try:
         splits = json.loads(split_file.read_text())
     except json.JSONDecodeError as exc:
         raise DataError(f"{split_file}: not JSON ({exc})") from None
-    if not isinstance(splits, dict) or split not in splits:
-        names = ", ".join(sorted(splits)) if isinstance(splits, dict) else "none"
-        raise DataError(f"{split_file}: no split '{split}' (has: {names})")
+    if not isinstance(splits, dict) or not all(isinstance(v, list) for v in splits.values()):
+        raise DataError(f"{split_file}: not a JSON object of split name -> list of route folders")
+    if split == TRAIN and TRAIN not in splits and VAL in splits:
+        val = {str(r).strip("/") for r in splits[VAL]}
+        return [r for r in find_routes(root) if r not in val]
+    if split not in splits:
+        names = ", ".join(sorted(splits)) or "none"
+        derived = f"; '{TRAIN}' is derived when '{VAL}' is listed" if split == TRAIN else ""
+        raise DataError(f"{split_file}: no split '{split}' (has: {names}{derived})")
     return [str(r).strip("/") for r in splits[split]]
