@@ -38,7 +38,8 @@ def test_brake_rules():
 
 
 def test_steer_follows_aim_point_or_target():
-    # Aim point is the waypoint nearest 4 m: (2, 4) -> bearing atan2(2, 4) / 90 deg, right positive.
+    # Aim: segment midpoints lie 3.35 m and 5.59 m out, so the first segment's near end (1, 2), on the ray
+    # of every waypoint here -> bearing atan2(1, 2) / 90 deg, right positive.
     right = np.array([[1.0, 2.0], [2.0, 4.0], [3.0, 6.0], [4.0, 8.0], [5.0, 10.0], [6.0, 12.0]])
     angle = math.atan2(2.0, 4.0) / (math.pi / 2)
     out = TrajectoryController().step(right, 5.0, target_xy=np.array([10.0, 20.0]))
@@ -55,3 +56,33 @@ def test_bearing_sign_and_bad_input():
     assert bearing(np.array([-1.0, 1.0])) == pytest.approx(-0.5)
     with pytest.raises(ValueError, match="waypoints"):
         TrajectoryController().step(np.zeros((1, 2)), 0.0, np.zeros(2))
+
+
+def zoo_aim(waypoints, aim_dist=4.0):
+    """The zoo's PIDController loop, as written there: midpoint of each segment, its first waypoint."""
+    best_norm, aim = 1e5, waypoints[0]
+    for i in range(len(waypoints) - 1):
+        norm = np.linalg.norm((waypoints[i + 1] + waypoints[i]) / 2.0)
+        if abs(aim_dist - best_norm) > abs(aim_dist - norm):
+            aim, best_norm = waypoints[i], norm
+    return aim
+
+
+# A right-hand curve (radius 8 m, 1.6 m between waypoints): the rules pick different points.
+CURVE = np.stack([8.0 * (1 - np.cos(0.2 * np.arange(1, 7))), 8.0 * np.sin(0.2 * np.arange(1, 7))], axis=1)
+
+
+def test_default_aim_rule_is_the_zoos_segment_midpoint():
+    out = TrajectoryController().step(CURVE, 5.0, target_xy=CURVE[-1] * 10)
+    np.testing.assert_array_equal(out.aim, zoo_aim(CURVE))
+    nearest = TrajectoryController(ControllerConfig(aim_rule="nearest_waypoint")).step(CURVE, 5.0, CURVE[-1] * 10)
+    np.testing.assert_array_equal(nearest.aim, CURVE[np.argmin(np.abs(np.linalg.norm(CURVE, axis=1) - 4.0))])
+    assert bearing(nearest.aim) > bearing(out.aim) > 0  # the nearest-waypoint rule aims farther into the curve
+    # Equal distance from 4 m for two midpoints: the first one wins, as in the zoo's strict comparison.
+    tie = np.stack([np.zeros(6), 2.0 * np.arange(1, 7)], axis=1)  # midpoints 3, 5, 7 ... m: 3 and 5 tie
+    np.testing.assert_array_equal(TrajectoryController().step(tie, 5.0, np.array([0.0, 20.0])).aim, zoo_aim(tie))
+
+
+def test_unknown_aim_rule_is_refused():
+    with pytest.raises(ValueError, match="aim_rule: 'midpoint' is not one of segment_midpoint, nearest_waypoint"):
+        TrajectoryController(ControllerConfig(aim_rule="midpoint"))
