@@ -2,7 +2,8 @@
 
 Per tick: decode the sensors, locate the ego (GNSS at the LiDAR mount, compass), advance along the route
 to get the target point and its command, build the batch-format input, plan 3 s of waypoints and turn them
-into steer / throttle / brake with ``TrajectoryController``.
+into steer / throttle / brake with ``TrajectoryController``; under the harness, log the ego's state to
+``metric_info.json`` for Efficiency / Comfortness (`vlga.closed_loop.metric_info`).
 """
 
 from __future__ import annotations
@@ -10,15 +11,18 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from vlga.closed_loop.config import AgentConfig, load_agent_config
+from vlga.closed_loop.config import AgentConfig, load_agent_config, split_harness_path
 from vlga.closed_loop.control import make_control
-from vlga.closed_loop.ego_history import EgoHistory
+from vlga.closed_loop.ego_history import DeadReckoning, EgoHistory
 from vlga.closed_loop.geo import GeoReference, compass_to_yaw, world_to_vlga
+from vlga.closed_loop.metric_info import METRIC_INFO_FILE, MetricInfoRecorder, actor_metric_frame
 from vlga.closed_loop.observation import model_batch, rig_calibration
 from vlga.closed_loop.pid import ControlOutput, TrajectoryController
 from vlga.closed_loop.planner import Planner, load_planner
@@ -27,6 +31,7 @@ from vlga.closed_loop.sensors import SensorFrame, read_sensors, sensor_specs
 from vlga.conventions.horizon import NUM_FUTURE_STEPS
 from vlga.data.bench2drive.commands import b2d_command_index, three_way_command
 from vlga.data.bench2drive.frames import CARLA_TO_VLGA
+from vlga.data.bench2drive.rig import B2D_LIDAR
 
 try:
     from leaderboard.autoagents.autonomous_agent import AutonomousAgent, Track
@@ -39,7 +44,8 @@ def get_entry_point() -> str:
 
 
 class VLGAAgent(AutonomousAgent):
-    """Sensors track agent; ``setup`` takes the agent config path (Bench2Drive appends ``+<save name>``)."""
+    """Sensors track agent; ``setup`` takes the agent config path, with or without the ``+<save name>``
+    suffixes Bench2Drive's harness appends (`split_harness_path`)."""
 
     cfg: AgentConfig
     planner: Planner
@@ -47,19 +53,28 @@ class VLGAAgent(AutonomousAgent):
 
     def setup(self, path_to_conf_file: str) -> None:
         self.track = Track.SENSORS
-        config_path = path_to_conf_file
-        if os.environ.get("IS_BENCH2DRIVE"):
-            config_path = config_path.split("+")[0]
+        config_path, self.save_name = split_harness_path(path_to_conf_file)
         self.cfg = load_agent_config(config_path)
         self.device = torch.device(self.cfg.device)
         self.planner = load_planner(self.cfg.planner_config, self.cfg.checkpoint)
         self.controller = TrajectoryController(self.cfg.controller)
         self.intrinsics, self.cam_to_lidar = rig_calibration(self.cfg.image_size)
         self.history = EgoHistory()
+        self.odometry = DeadReckoning(B2D_LIDAR.x) if self.cfg.past_source == "dead_reckoning" else None
         self.route: RouteFollower | None = None
         self.geo: GeoReference | None = None
         self.yaw = 0.0
         self.last_output = None
+        self.step = -1
+        self.metric_info = self._metric_recorder()
+
+    def _metric_recorder(self) -> MetricInfoRecorder | None:
+        """``<metric_dir or $SAVE_PATH>/<save name>/metric_info.json``; None when neither is set."""
+        root = self.cfg.metric_dir or os.environ.get("SAVE_PATH")
+        if not root:
+            return None
+        name = self.save_name or time.strftime("%m_%d_%H_%M_%S")
+        return MetricInfoRecorder(Path(root) / name / METRIC_INFO_FILE)
 
     def sensors(self) -> list[dict[str, Any]]:
         return sensor_specs()
@@ -102,16 +117,25 @@ class VLGAAgent(AutonomousAgent):
             self.yaw = compass_to_yaw(frame.compass)
         target_world, road_option = self.route.step(xy)
         target = world_to_vlga(target_world, xy, self.yaw)
-        past, past_mask = self.history.past_waypoints(timestamp, xy, self.yaw)
-        self.history.add(timestamp, xy)
+        # Dead-reckoned positions share the world's axes, not its origin: only their differences are used.
+        here = xy if self.odometry is None else self.odometry.update(timestamp, frame.speed, self.yaw)
+        past, past_mask = self.history.past_waypoints(timestamp, here, self.yaw)
+        self.history.add(timestamp, here)
         velocity, accel, yaw_rate = self._ego_status(frame)
         batch = model_batch(frame.images, self.intrinsics, self.cam_to_lidar, past, past_mask, velocity,
                             accel, yaw_rate, three_way_command(road_option), b2d_command_index(road_option),
                             target, self.device)
         self.last_output = self.controller.step(self._plan(batch), frame.speed, target)
+        self.step += 1
+        # The leaderboard's base class finds the ego actor (``hero_actor``); without it there is nothing to log.
+        hero = getattr(self, "hero_actor", None)
+        if self.metric_info is not None and hero is not None:
+            self.metric_info.add(self.step, actor_metric_frame(hero))
         return make_control(self.last_output.steer, self.last_output.throttle, self.last_output.brake)
 
     def destroy(self) -> None:
+        if self.metric_info is not None:
+            self.metric_info.close()
         self.planner = None
         if torch.cuda.is_available():
             torch.cuda.empty_cache()

@@ -21,6 +21,8 @@ class AutonomousAgent:
     def __init__(self, carla_host: str | None = None, carla_port: int | None = None,
                  debug: bool = False) -> None:
         self.track = Track.SENSORS
+        # Bench2Drive's base class looks up the ego actor here; without a simulator there is none.
+        self.hero_actor: Any = None
         self._global_plan: list[Any] | None = None
         self._global_plan_world_coord: list[Any] | None = None
 

@@ -6,7 +6,8 @@ Example::
     planner_config: configs/model/vlga_base.yaml    # relative paths are relative to this file
     ego_status_source: none                   # sensors | none | predicted
     dtype: bfloat16                           # bfloat16 | float32
-    controller: {turn: {kp: 0.75, ki: 0.75, kd: 0.3, window: 40}}
+    controller: {turn: {kp: 0.75, ki: 0.75, kd: 0.3, window: 40}, aim_rule: segment_midpoint,
+                 max_speed_mps: 5.0}         # the zoo's UniAD agent's throttle cut; VAD's is none (null)
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 
 import yaml
 
-from vlga.closed_loop.pid import ControllerConfig
+from vlga.closed_loop.pid import AIM_RULES, ControllerConfig
 from vlga.config import ConfigError, from_dict
 
 #: ``sensors``: measured speed / IMU fill the ego status. ``none`` / ``predicted``: the ego-status keys are
@@ -25,6 +26,9 @@ from vlga.config import ConfigError, from_dict
 #: passed to the planner, which ignores the status or uses its own prediction.
 EGO_STATUS_SOURCES = ("sensors", "none", "predicted")
 DTYPES = ("bfloat16", "float32")
+#: Where the past waypoints come from: ``gnss`` fixes (the harness adds noise, training had none) or
+#: ``dead_reckoning`` from the speedometer and compass (`vlga.closed_loop.ego_history.DeadReckoning`).
+PAST_SOURCES = ("gnss", "dead_reckoning")
 
 
 @dataclass(frozen=True)
@@ -40,7 +44,29 @@ class AgentConfig:
     jpeg_quality: int = 20
     route_min_distance_m: float = 4.0
     route_max_distance_m: float = 50.0
+    past_source: str = "gnss"
+    #: Where ``<save name>/metric_info.json`` goes; None reads ``$SAVE_PATH`` (the zoo agents' variable),
+    #: and with neither it is not written.
+    metric_dir: str | None = None
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+
+
+def split_harness_path(path_to_conf_file: str) -> tuple[str, str | None]:
+    """The leaderboard's ``setup`` argument -> (agent config path, Bench2Drive save name or None).
+
+    Bench2Drive's ``leaderboard_evaluator`` appends ``+<save_name>`` to ``--agent-config`` before every
+    route, onto the value of the route before (``conf.yaml+s1``, then ``conf.yaml+s1+s2``); the last
+    segment is the current route's. The config path is the shortest ``+``-delimited prefix that is a file,
+    so a ``+`` inside the path's folders still works; a path given as it is (no harness) is kept whole.
+    """
+    if Path(path_to_conf_file).is_file() or "+" not in path_to_conf_file:
+        return path_to_conf_file, None
+    parts = path_to_conf_file.split("+")
+    for i in range(1, len(parts)):
+        prefix = "+".join(parts[:i])
+        if Path(prefix).is_file():
+            return prefix, parts[-1]
+    return parts[0], parts[-1]
 
 
 def load_agent_config(path: str | Path) -> AgentConfig:
@@ -63,6 +89,11 @@ def load_agent_config(path: str | Path) -> AgentConfig:
     if cfg.ego_status_source not in EGO_STATUS_SOURCES:
         raise ConfigError(f"{path}.ego_status_source: '{cfg.ego_status_source}' is not one of "
                           f"{', '.join(EGO_STATUS_SOURCES)}")
+    if cfg.past_source not in PAST_SOURCES:
+        raise ConfigError(f"{path}.past_source: '{cfg.past_source}' is not one of {', '.join(PAST_SOURCES)}")
+    if cfg.controller.aim_rule not in AIM_RULES:
+        raise ConfigError(f"{path}.controller.aim_rule: '{cfg.controller.aim_rule}' is not one of "
+                          f"{', '.join(AIM_RULES)}")
     if cfg.dtype not in DTYPES:
         raise ConfigError(f"{path}.dtype: '{cfg.dtype}' is not one of {', '.join(DTYPES)}")
     return cfg

@@ -1,4 +1,5 @@
-"""The ego's recent poses, giving the past waypoints the model expects at -2.0, -1.5, -1.0, -0.5 s."""
+"""The ego's recent poses, giving the past waypoints the model expects at -2.0, -1.5, -1.0, -0.5 s, from
+GNSS fixes or from dead reckoning (`DeadReckoning`)."""
 
 from __future__ import annotations
 
@@ -38,3 +39,31 @@ class EgoHistory:
                 traj[i] = world_to_vlga(self._poses[j][1], ego_xy, yaw_rad)
                 mask[i] = True
         return traj, mask
+
+
+class DeadReckoning:
+    """The GNSS mount's path from the speedometer and the compass alone (world-aligned axes, m).
+
+    The harness adds noise to GNSS (σ = 5e-6 degrees, about 0.56 m per axis) but not to the speedometer
+    or the compass, while training reads exact poses; integrating the measured motion gives past waypoints
+    that mean what they meant in training. The speedometer reads the actor origin's forward speed, so the
+    origin is integrated (trapezoid rule on the velocity) and the mount, ``mount_forward_m`` ahead of it
+    on the heading (negative behind), is placed from it. The path's origin is arbitrary; only differences
+    are used.
+    """
+
+    def __init__(self, mount_forward_m: float) -> None:
+        self.mount_forward_m = mount_forward_m
+        self._last: tuple[float, np.ndarray, np.ndarray] | None = None  # time s, origin xy, velocity xy
+
+    def update(self, t_s: float, speed_mps: float, yaw_rad: float) -> np.ndarray:
+        """Advance to ``t_s`` with this tick's speed (m/s) and CARLA yaw (rad) -> (2,) mount xy."""
+        heading = np.array([np.cos(yaw_rad), np.sin(yaw_rad)])
+        velocity = float(speed_mps) * heading
+        if self._last is None:
+            origin = np.zeros(2)
+        else:
+            t0, origin0, velocity0 = self._last
+            origin = origin0 + (float(t_s) - t0) * 0.5 * (velocity0 + velocity)
+        self._last = (float(t_s), origin, velocity)
+        return origin + self.mount_forward_m * heading
