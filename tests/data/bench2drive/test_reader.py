@@ -12,7 +12,8 @@ from vlga.conventions.rig import CAMERAS
 from vlga.data.bench2drive import Bench2DriveDataset
 from vlga.data.bench2drive.commands import b2d_command_index, three_way_command
 from vlga.data.bench2drive.rig import B2D_CAMERAS
-from vlga.data.bench2drive.synth import SynthRoute, write_synth_route
+from vlga.data.bench2drive.boxes import detection_class
+from vlga.data.bench2drive.synth import LEAD_CAR_ID, PEDESTRIAN_ID, SynthRoute, write_synth_route
 from vlga.data.classes import CLASS_INDEX
 from vlga.data.errors import DataError
 from vlga.data.targets import driving_command
@@ -86,6 +87,39 @@ def test_boxes_in_lidar_frame(tmp_path):
     fut = sample["gt_fut_boxes"][0, labels.index(CLASS_INDEX["car"])].numpy()
     assert fut[1] == pytest.approx(12.5 + LIDAR_BEHIND_EGO_M, abs=1e-4)
     assert sample["gt_fut_boxes_mask"].all()
+
+
+def test_box_range_from_the_recorded_distance_and_future_masks_beyond_it(tmp_path):
+    # The lead car is 10 m from the ego's origin (its recorded 'distance') and 10.39 m from the LiDAR: the
+    # zoo's range test keeps it at a 10.2 m range. The pedestrian starts 8 m ahead and 3 m right of an ego
+    # driving at 8 m/s: hypot(8 - 4k, 3) m away at keyframe +0.5k s (5.0, 3.0, 5.0, 8.5, 12.4, 16.3 m).
+    write_synth_route(tmp_path, SynthRoute(speed_mps=8.0, num_frames=31))
+    sample = Bench2DriveDataset(tmp_path, "all", HW, max_box_distance_m=10.2)[0]
+    ids = sample["gt_instance"].tolist()
+    assert sorted(ids) == [LEAD_CAR_ID, PEDESTRIAN_ID]
+    assert sample["gt_fut_boxes_mask"][:, ids.index(PEDESTRIAN_ID)].tolist() == [True] * 4 + [False] * 2
+    assert sample["gt_fut_boxes_mask"][:, ids.index(LEAD_CAR_ID)].all()
+
+
+def test_walker_speed_over_the_last_recorded_frame_along_its_heading(tmp_path):
+    # From rest at 1 m/s^2 along CARLA +x (its heading): over 0.9..1.0 s it covers 0.095 m, 0.95 m/s; the
+    # 0.5 s keyframe gap would give 0.75 m/s.
+    sample = _dataset(tmp_path, speed_mps=5.0, start_yaw_deg=30.0, pedestrian_accel_mps2=1.0)[10]
+    walker = sample["gt_boxes"][sample["gt_instance"].tolist().index(PEDESTRIAN_ID)].numpy()
+    # World +x with the ego at CARLA yaw 30 deg is 120 deg from the LiDAR's +x (see the test above).
+    heading = np.array([math.cos(math.radians(120.0)), math.sin(math.radians(120.0))])
+    np.testing.assert_allclose(walker[7:], 0.95 * heading, atol=1e-4)
+
+
+def test_zoo_class_set_where_nuscenes_has_the_class():
+    def cls(kind, type_id="", base_type=None):
+        return detection_class({"class": kind, "type_id": type_id, **({"base_type": base_type} if base_type else {})})
+    assert cls("traffic_sign", "static.prop.warningconstruction") == "traffic_cone"
+    assert cls("traffic_sign", "static.prop.trafficwarning") == "traffic_cone"
+    assert cls("traffic_sign", "static.prop.constructioncone") == "traffic_cone"
+    assert cls("traffic_sign", "traffic.stop") is None and cls("traffic_light", "traffic.traffic_light") is None
+    assert cls("vehicle", "vehicle.ford.ambulance", "van") == "car" and cls("walker") == "pedestrian"
+    assert cls("vehicle", "vehicle.mitsubishi.fusorosa", "bus") == "bus"  # nuScenes class, kept
 
 
 def test_calibration_and_pointmap(tmp_path):

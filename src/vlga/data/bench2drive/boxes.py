@@ -1,9 +1,24 @@
 """Agent boxes from a Bench2Drive annotation, in a vlga LIDAR frame: x, y, z, w, l, h, yaw, vx, vy.
 
-Bench2Drive ``bounding_boxes`` entries give ``center`` (CARLA world, m), ``extent`` (*half* sizes along the
-actor's forward, right and up axes), ``rotation`` ([roll, pitch, yaw] degrees) and, for vehicles, ``speed``
-(m/s along the heading). Classes map onto nuScenes' detection classes so one label space serves both
-datasets; traffic lights, signs and other props are dropped.
+Bench2Drive ``bounding_boxes`` entries give ``center`` (CARLA world, m), ``location`` (the actor origin),
+``extent`` (*half* sizes along the actor's forward, right and up axes), ``rotation`` ([roll, pitch, yaw]
+degrees), ``distance`` (BEV metres from the ego's origin to the actor's) and, for vehicles, ``speed`` (m/s
+along the heading). Filters and velocities follow Bench2DriveZoo's converter (``prepare_B2D.py``): an
+actor counts within ``max_distance_m`` by its recorded ``distance``, and not when its origin is more than
+10 m above or below the ego's; walkers' speed (recorded as 0) is their centre's BEV displacement over the
+previous recorded frame (0.1 s), along their heading.
+
+Where vlga differs from the zoo, on purpose:
+
+* Classes are nuScenes' detection classes (`vlga.data.classes`), the label space of UniDriveVLA's frozen
+  perception expert, so traffic lights and signs (no such class) are dropped and buses and motorcycles
+  keep their class (the zoo's list has neither, so it ignores them); CARLA vans are cars, warning boards
+  and cones traffic cones, as in the zoo.
+* Future boxes are tracked at the box centre, not the actor origin: they are the same boxes the
+  occupancy is rasterised from and the motion targets start at the current box centre, so an
+  actor-origin future would offset every target by the box's offset from its origin.
+* Every box counts as visible: the zoo's visibility test reads the depth cameras, which vlga does not
+  load (`Agents.visible` is where it would go).
 """
 
 from __future__ import annotations
@@ -26,6 +41,8 @@ VEHICLE_BASE_TYPES: dict[str, str] = {
 }
 #: Bench2Drive's converter drops boxes this far above/below the ego; they are on other road levels.
 MAX_HEIGHT_OFFSET_M = 10.0
+#: ``type_id`` words of the ``traffic_sign`` props the zoo labels traffic cones: cones and warning boards.
+CONE_PROPS = ("cone", "warning")
 
 
 def detection_class(npc: Anno) -> str | None:
@@ -35,9 +52,25 @@ def detection_class(npc: Anno) -> str | None:
         return VEHICLE_BASE_TYPES.get(str(npc.get("base_type", "car")).lower(), "car")
     if kind == "walker":
         return "pedestrian"
-    if kind == "traffic_sign" and "cone" in str(npc.get("type_id", "")):
+    if kind == "traffic_sign" and any(word in str(npc.get("type_id", "")) for word in CONE_PROPS):
         return "traffic_cone"
     return None
+
+
+def _ego_location(anno: Anno, path: Path) -> np.ndarray:
+    """(3,) CARLA world origin of the ego actor (its ``bounding_boxes`` entry)."""
+    for i, npc in enumerate(field(anno, "bounding_boxes", path)):
+        if npc.get("class") == "ego_vehicle":
+            return np.asarray(field(npc, "location", path, f"bounding_boxes[{i}]."), dtype=np.float64)
+    raise DataError(f"{path}: no 'ego_vehicle' entry in 'bounding_boxes'")
+
+
+def _in_range(npc: Anno, ego: np.ndarray, max_distance_m: float, path: Path, where: str) -> bool:
+    """The zoo's range test: recorded BEV ``distance`` between origins, and origin heights within 10 m."""
+    location = np.asarray(field(npc, "location", path, where), dtype=np.float64)
+    distance = npc.get("distance")
+    distance = float(np.hypot(*(location - ego)[:2])) if distance is None else float(distance)
+    return distance <= max_distance_m and abs(location[2] - ego[2]) <= MAX_HEIGHT_OFFSET_M
 
 
 def world_centers(anno: Anno, path: Path) -> dict[int, np.ndarray]:
@@ -51,16 +84,16 @@ def world_centers(anno: Anno, path: Path) -> dict[int, np.ndarray]:
 
 
 def agent_boxes(anno: Anno, path: Path, world_to_lidar: np.ndarray, max_distance_m: float,
-                previous_centers: dict[int, np.ndarray] | None = None, dt_s: float = 0.5) -> Agents:
-    """Detection-class actors within ``max_distance_m`` (BEV) of the LiDAR, in ``world_to_lidar``'s frame.
+                previous_centers: dict[int, np.ndarray] | None = None, dt_s: float = 0.1) -> Agents:
+    """Detection-class actors of this frame within ``max_distance_m`` of its ego, in ``world_to_lidar``'s frame.
 
-    Ids are CARLA actor ids (unique within a route); every actor counts as visible (CARLA records no
-    occlusion). Vehicles' velocity is their recorded speed along the heading; other actors' (Bench2Drive
-    records 0 for pedestrians) is the centre displacement from ``previous_centers`` over ``dt_s``, 0 without
-    one.
+    Ids are CARLA actor ids (unique within a route); every actor counts as visible. Vehicles' velocity is
+    their recorded speed along the heading; other actors' is their centre's BEV displacement from
+    ``previous_centers`` (the frame ``dt_s`` before) over ``dt_s``, along the heading, 0 without one.
     """
     rows, labels, ids = [], [], []
     rot = world_to_lidar[:3, :3]
+    ego = _ego_location(anno, path)
     for i, npc in enumerate(field(anno, "bounding_boxes", path)):
         name = detection_class(npc)
         if name is None:
@@ -71,19 +104,19 @@ def agent_boxes(anno: Anno, path: Path, world_to_lidar: np.ndarray, max_distance
         rotation = np.asarray(field(npc, "rotation", path, where), dtype=np.float64)
         if center_w.shape != (3,) or extent.shape != (3,) or rotation.shape != (3,):
             raise DataError(f"{path}: '{where}center/extent/rotation' must have 3 values each")
-        center = transform_points(world_to_lidar, center_w[None])[0]
-        if np.hypot(center[0], center[1]) > max_distance_m or abs(center[2]) > MAX_HEIGHT_OFFSET_M:
+        if not _in_range(npc, ego, max_distance_m, path, where):
             continue
+        center = transform_points(world_to_lidar, center_w[None])[0]
         heading_w = carla_heading(rotation[2])
         heading = rot @ heading_w
         actor = _actor_id(npc, path, i)
         if npc.get("class") == "vehicle":
-            velocity_w = float(npc.get("speed") or 0.0) * heading_w
+            speed = float(npc.get("speed") or 0.0)
         elif previous_centers is not None and actor in previous_centers:
-            velocity_w = (center_w - previous_centers[actor]) / dt_s
+            speed = float(np.hypot(*(center_w - previous_centers[actor])[:2])) / dt_s
         else:
-            velocity_w = np.zeros(3)
-        velocity = rot @ velocity_w
+            speed = 0.0
+        velocity = rot @ (speed * heading_w)
         rows.append([*center, 2 * extent[1], 2 * extent[0], 2 * extent[2],
                      np.arctan2(heading[1], heading[0]), velocity[0], velocity[1]])
         labels.append(CLASS_INDEX[name])

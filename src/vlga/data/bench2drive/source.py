@@ -47,7 +47,8 @@ class Bench2DriveSource:
     """The frames of ``routes`` (folders under ``root``): a `vlga.data.source.SampleSource`.
 
     ``lidar_sweeps``: earlier sweeps (one per recorded frame, motion-compensated) added to the current one for
-    the pointmaps; ``max_box_distance_m``: BEV range of the current agents.
+    the pointmaps; ``max_box_distance_m``: BEV range of the agents around the ego of their own frame (the
+    current one, then each future keyframe's).
     """
 
     def __init__(self, root: Path, routes: list[str], lidar_sweeps: int, max_box_distance_m: float,
@@ -56,6 +57,7 @@ class Bench2DriveSource:
         self.lidar_sweeps = lidar_sweeps
         self.max_box_distance_m = max_box_distance_m
         self.step = round(STEP_S * frame_rate_hz)
+        self.frame_dt_s = 1.0 / frame_rate_hz
         self.frames = {route: route_frames(root / route) for route in routes}
         self._frame_sets = {route: set(frames) for route, frames in self.frames.items()}
 
@@ -69,7 +71,6 @@ class Bench2DriveSource:
         w2l = lidar_world_to_vlga(anno, path)
         future = [self._frame(route, t + k * self.step) for k in range(1, NUM_FUTURE_STEPS + 1)]
         past = [self._frame(route, t - k * self.step) for k in range(NUM_PAST_STEPS, 0, -1)]
-        previous = past[-1]
         road_option = self._road_option(anno, path)
         return SourceSample(
             sample_token=sample_token,
@@ -77,9 +78,8 @@ class Bench2DriveSource:
             ego_future=lidar_origins(w2l, future),
             ego_past=lidar_origins(w2l, past),
             ego_status=ego_status(anno, path),
-            agents=agent_boxes(anno, path, w2l, self.max_box_distance_m,
-                               world_centers(*previous) if previous else None, STEP_S),
-            future_agents=self._future_agents(now, future, w2l),
+            agents=self._agents(route, t, now, w2l),
+            future_agents=self._future_agents(route, t, future, w2l),
             cameras=self._cameras(route, t, now),
             points_lidar=self._lidar_points(route, t, now),
             command=three_way_command(road_option),
@@ -138,16 +138,23 @@ class Bench2DriveSource:
             clouds.append(transform_points(ego_to_now, load_b2d_points(lidar_path(self.root / route, j))))
         return np.concatenate(clouds, axis=0)
 
-    def _future_agents(self, now: Frame, future: list[Frame | None], w2l: np.ndarray) -> list[Agents | None]:
-        """All agents at each future keyframe, in the current frame, up to the first missing keyframe.
+    def _agents(self, route: str, t: int, frame: Frame, w2l: np.ndarray) -> Agents:
+        """Frame ``t``'s agents within range of its own ego, in the frame ``w2l`` maps to; walkers' speed from
+        the recorded frame before it."""
+        before = self._frame(route, t - 1)
+        return agent_boxes(*frame, w2l, self.max_box_distance_m, world_centers(*before) if before else None,
+                           self.frame_dt_s)
 
-        Walkers' velocities come from the displacement since the previous keyframe, so a gap ends the chain.
+    def _future_agents(self, route: str, t: int, future: list[Frame | None], w2l: np.ndarray
+                       ) -> list[Agents | None]:
+        """Agents at each future keyframe, in the current frame, up to the first missing keyframe.
+
+        Each keyframe keeps the agents in range of the ego *then*, so an instance that has left the range
+        is masked at that step, as the zoo's tracks are.
         """
         out: list[Agents | None] = []
-        previous = world_centers(*now)
-        for frame in future:
+        for k, frame in enumerate(future, start=1):
             if frame is None:
                 break
-            out.append(agent_boxes(*frame, w2l, float("inf"), previous, STEP_S))
-            previous = world_centers(*frame)
+            out.append(self._agents(route, t + k * self.step, frame, w2l))
         return out + [None] * (len(future) - len(out))

@@ -2,7 +2,8 @@
 
 The ego drives at constant speed on a circle of CARLA yaw rate ``yaw_rate_dps`` (0 = straight; positive =
 turning right, clockwise seen from above, as CARLA's left-handed world has it). Two actors: a car that
-keeps 10 m ahead of the ego on its heading at its speed, and a pedestrian standing still. The LiDAR
+keeps 10 m ahead of the ego on its heading at its speed, and a pedestrian that starts 8 m ahead and 3 m
+right of the ego and walks along CARLA +x (its heading) from rest at ``pedestrian_accel_mps2``. The LiDAR
 "sees" a vertical wall 12 m ahead of the ego (ego frame) plus a ground ring, so pointmaps are known.
 Files follow the release layout: ``anno/NNNNN.json.gz``, ``camera/rgb_*/NNNNN.jpg``, ``lidar/NNNNN.npy``.
 """
@@ -41,6 +42,7 @@ class SynthRoute:
     image_hw: tuple[int, int] = (36, 64)
     #: ``RoadOption`` value of every frame, or one per frame.
     command_near: int | tuple[int, ...] = 4
+    pedestrian_accel_mps2: float = 0.0
 
 
 def ego_pose(route: SynthRoute, t_s: float) -> tuple[float, float, float]:
@@ -70,7 +72,8 @@ def write_synth_route(root: str | Path, route: SynthRoute = SynthRoute()) -> Pat
         x, y, yaw = ego_pose(route, t)
         ego_to_world = Mount(x, y, 0.0, yaw).matrix()
         command = route.command_near if isinstance(route.command_near, int) else route.command_near[frame]
-        anno = _anno(route, t, ego_to_world, cameras, pedestrian, command)
+        walked = pedestrian + np.array([0.5 * route.pedestrian_accel_mps2 * t ** 2, 0.0, 0.0])
+        anno = _anno(route, t, ego_to_world, cameras, walked, command)
         with gzip.open(folder / "anno" / f"{frame:05d}.json.gz", "wt", encoding="utf-8") as f:
             json.dump(anno, f)
         np.save(folder / "lidar" / f"{frame:05d}.npy", points.astype(np.float32))
@@ -105,9 +108,11 @@ def _image(spec: CameraSpec, camera_index: int, frame: int) -> np.ndarray:
 
 
 def _box(kind: str, actor: int, center: np.ndarray, extent: tuple[float, float, float], yaw: float,
-         speed: float, extra: dict) -> dict:
+         speed: float, extra: dict, ego_xy: tuple[float, float]) -> dict:
+    """One ``bounding_boxes`` entry; the actor origin is its box centre, ``distance`` BEV to the ego's."""
     return {"class": kind, "id": str(actor), "center": center.tolist(), "location": center.tolist(),
-            "extent": list(extent), "rotation": [0.0, 0.0, yaw], "speed": speed, **extra}
+            "extent": list(extent), "rotation": [0.0, 0.0, yaw], "speed": speed,
+            "distance": math.hypot(center[0] - ego_xy[0], center[1] - ego_xy[1]), **extra}
 
 
 def _anno(route: SynthRoute, t: float, ego_to_world: np.ndarray, cameras: dict[str, CameraSpec],
@@ -127,11 +132,11 @@ def _anno(route: SynthRoute, t: float, ego_to_world: np.ndarray, cameras: dict[s
     ahead = _ego_offset(route, t, 20.0, 0.0)
     boxes = [
         _box("ego_vehicle", EGO_ID, np.array([x, y, CAR_EXTENT[2]]), CAR_EXTENT, yaw, route.speed_mps,
-             {"world2ego": np.linalg.inv(ego_to_world).tolist()}),
-        _box("vehicle", LEAD_CAR_ID, lead, CAR_EXTENT, yaw, route.speed_mps, {"base_type": "car"}),
+             {"world2ego": np.linalg.inv(ego_to_world).tolist()}, (x, y)),
+        _box("vehicle", LEAD_CAR_ID, lead, CAR_EXTENT, yaw, route.speed_mps, {"base_type": "car"}, (x, y)),
         _box("walker", PEDESTRIAN_ID, pedestrian + np.array([0.0, 0.0, PEDESTRIAN_EXTENT[2]]),
-             PEDESTRIAN_EXTENT, 0.0, 0.0, {}),
-        _box("traffic_light", 300, ahead, (0.5, 0.5, 2.0), 0.0, 0.0, {}),
+             PEDESTRIAN_EXTENT, 0.0, 0.0, {}, (x, y)),
+        _box("traffic_light", 300, ahead, (0.5, 0.5, 2.0), 0.0, 0.0, {}, (x, y)),
     ]
     return {
         "x": x, "y": y, "theta": math.radians(yaw) + math.pi / 2, "speed": route.speed_mps,
