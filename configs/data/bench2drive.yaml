@@ -11,6 +11,7 @@ init_args:
   image_size: [544, 960]        # H, W: 1600x900 -> 960x544 with per-axis intrinsics scaling
   lidar_sweeps: 0               # extra past sweeps in the GT pointmap; Bench2Drive sweeps are full 360 deg at 10 Hz
   max_box_distance_m: 75.0      # Bench2Drive converter's box range
+  box_visibility: true          # drop boxes the depth cameras do not see (the zoo's filter; reads camera/depth_*)
   sample_stride: 1              # every recorded frame (10 Hz) is a sample
   frame_rate_hz: 10.0
   batch_size: 1

@@ -6,7 +6,8 @@ degrees), ``distance`` (BEV metres from the ego's origin to the actor's) and, fo
 along the heading). Filters and velocities follow Bench2DriveZoo's converter (``prepare_B2D.py``): an
 actor counts within ``max_distance_m`` by its recorded ``distance``, and not when its origin is more than
 10 m above or below the ego's; walkers' speed (recorded as 0) is their centre's BEV displacement over the
-previous recorded frame (0.1 s), along their heading.
+previous recorded frame (0.1 s), along their heading; given the frame's depth cameras, a box the zoo's
+visibility test rejects (`visibility.py`) is dropped, now and at every future keyframe.
 
 Where vlga differs from the zoo, on purpose:
 
@@ -17,8 +18,6 @@ Where vlga differs from the zoo, on purpose:
 * Future boxes are tracked at the box centre, not the actor origin: they are the same boxes the
   occupancy is rasterised from and the motion targets start at the current box centre, so an
   actor-origin future would offset every target by the box's offset from its origin.
-* Every box counts as visible: the zoo's visibility test reads the depth cameras, which vlga does not
-  load (`Agents.visible` is where it would go).
 """
 
 from __future__ import annotations
@@ -29,6 +28,7 @@ import numpy as np
 
 from vlga.data.bench2drive.frames import carla_heading
 from vlga.data.bench2drive.layout import Anno, field
+from vlga.data.bench2drive.visibility import DepthView, box_corners, is_visible
 from vlga.data.classes import CLASS_INDEX
 from vlga.data.errors import DataError
 from vlga.data.geometry import transform_points
@@ -84,11 +84,13 @@ def world_centers(anno: Anno, path: Path) -> dict[int, np.ndarray]:
 
 
 def agent_boxes(anno: Anno, path: Path, world_to_lidar: np.ndarray, max_distance_m: float,
-                previous_centers: dict[int, np.ndarray] | None = None, dt_s: float = 0.1) -> Agents:
+                previous_centers: dict[int, np.ndarray] | None = None, dt_s: float = 0.1,
+                depth_views: list[DepthView] | None = None) -> Agents:
     """Detection-class actors of this frame within ``max_distance_m`` of its ego, in ``world_to_lidar``'s frame.
 
-    Ids are CARLA actor ids (unique within a route); every actor counts as visible. Vehicles' velocity is
-    their recorded speed along the heading; other actors' is their centre's BEV displacement from
+    Ids are CARLA actor ids (unique within a route). With ``depth_views`` only the boxes the zoo's
+    visibility test passes are kept; every kept box counts as visible. Vehicles' velocity is their
+    recorded speed along the heading; other actors' is their centre's BEV displacement from
     ``previous_centers`` (the frame ``dt_s`` before) over ``dt_s``, along the heading, 0 without one.
     """
     rows, labels, ids = [], [], []
@@ -105,6 +107,8 @@ def agent_boxes(anno: Anno, path: Path, world_to_lidar: np.ndarray, max_distance
         if center_w.shape != (3,) or extent.shape != (3,) or rotation.shape != (3,):
             raise DataError(f"{path}: '{where}center/extent/rotation' must have 3 values each")
         if not _in_range(npc, ego, max_distance_m, path, where):
+            continue
+        if depth_views is not None and not is_visible(box_corners(center_w, extent, rotation[2]), depth_views):
             continue
         center = transform_points(world_to_lidar, center_w[None])[0]
         heading_w = carla_heading(rotation[2])

@@ -27,7 +27,8 @@ class Bench2DriveDatasetConfig:
     ``split="all"`` (every route under root) is valid.
     ``image_size``: (H, W) of ``images``/``pointmap``. ``lidar_sweeps``: earlier sweeps (one per recorded
     frame, motion-compensated) added to the current one for the pointmap. ``sample_stride``: use every n-th
-    frame of a route as a sample.
+    frame of a route as a sample. ``box_visibility``: keep only the boxes the depth cameras see, by the
+    zoo's test (`vlga.data.bench2drive.visibility`).
     """
 
     root: str
@@ -38,6 +39,7 @@ class Bench2DriveDatasetConfig:
     max_box_distance_m: float = 75.0
     sample_stride: int = 1
     frame_rate_hz: float = 10.0
+    box_visibility: bool = True
 
 
 class Bench2DriveDataset(SampleDataset):
@@ -46,17 +48,18 @@ class Bench2DriveDataset(SampleDataset):
     def __init__(self, root: str | Path, split: str = "train", image_size: tuple[int, int] = (544, 960),
                  split_file: str | Path | None = None, lidar_sweeps: int = 0,
                  max_box_distance_m: float = 75.0, sample_stride: int = 1,
-                 frame_rate_hz: float = 10.0) -> None:
+                 frame_rate_hz: float = 10.0, box_visibility: bool = True) -> None:
         self.cfg = Bench2DriveDatasetConfig(
             str(root), split, (int(image_size[0]), int(image_size[1])),
             None if split_file is None else str(split_file), int(lidar_sweeps), float(max_box_distance_m),
-            int(sample_stride), float(frame_rate_hz))
+            int(sample_stride), float(frame_rate_hz), bool(box_visibility))
         if self.cfg.sample_stride < 1 or self.cfg.lidar_sweeps < 0:
             raise DataError(f"{root}: sample_stride must be >= 1 and lidar_sweeps >= 0")
         self.root = Path(root)
         self.routes = self._select_routes()
         self.source = Bench2DriveSource(self.root, self.routes, self.cfg.lidar_sweeps,
-                                        self.cfg.max_box_distance_m, self.cfg.frame_rate_hz)
+                                        self.cfg.max_box_distance_m, self.cfg.frame_rate_hz,
+                                        self.cfg.box_visibility)
         self.sample_tokens = [self.source.sample_token(route, f) for route in self.routes
                               for f in self.source.frames[route][::self.cfg.sample_stride]]
         self.builder = SampleBuilder(self.source, self.cfg.image_size)

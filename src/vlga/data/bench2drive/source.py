@@ -36,6 +36,7 @@ from vlga.data.bench2drive.targets import (
     lidar_origins,
     lidar_world_to_vlga,
 )
+from vlga.data.bench2drive.visibility import DepthView, depth_path, read_depth, world_to_std_cam
 from vlga.data.errors import DataError
 from vlga.data.geometry import transform_points
 from vlga.data.source import Agents, CameraView, SourceSample
@@ -48,12 +49,14 @@ class Bench2DriveSource:
 
     ``lidar_sweeps``: earlier sweeps (one per recorded frame, motion-compensated) added to the current one for
     the pointmaps; ``max_box_distance_m``: BEV range of the agents around the ego of their own frame (the
-    current one, then each future keyframe's).
+    current one, then each future keyframe's); ``box_visibility``: keep only the boxes the depth cameras
+    see, by the zoo's test (`vlga.data.bench2drive.visibility`).
     """
 
     def __init__(self, root: Path, routes: list[str], lidar_sweeps: int, max_box_distance_m: float,
-                 frame_rate_hz: float) -> None:
+                 frame_rate_hz: float, box_visibility: bool = True) -> None:
         self.root = root
+        self.box_visibility = box_visibility
         self.lidar_sweeps = lidar_sweeps
         self.max_box_distance_m = max_box_distance_m
         self.step = round(STEP_S * frame_rate_hz)
@@ -142,8 +145,21 @@ class Bench2DriveSource:
         """Frame ``t``'s agents within range of its own ego, in the frame ``w2l`` maps to; walkers' speed from
         the recorded frame before it."""
         before = self._frame(route, t - 1)
+        views = self._depth_views(route, t, frame) if self.box_visibility else None
         return agent_boxes(*frame, w2l, self.max_box_distance_m, world_centers(*before) if before else None,
-                           self.frame_dt_s)
+                           self.frame_dt_s, views)
+
+    def _depth_views(self, route: str, t: int, frame: Frame) -> list[DepthView]:
+        """The six depth cameras of frame ``t``: intrinsics, world -> camera and the depth image."""
+        anno, path = frame
+        sensors = field(anno, "sensors", path)
+        views = []
+        for cam in CAMERAS:
+            spec, where = field(sensors, cam, path, "sensors."), f"sensors.{cam}."
+            views.append(DepthView(matrix(spec, "intrinsic", path, where, (3, 3)),
+                                   world_to_std_cam(matrix(spec, "world2cam", path, where)),
+                                   read_depth(depth_path(self.root / route, cam, t))))
+        return views
 
     def _future_agents(self, route: str, t: int, future: list[Frame | None], w2l: np.ndarray
                        ) -> list[Agents | None]:

@@ -5,7 +5,8 @@ turning right, clockwise seen from above, as CARLA's left-handed world has it). 
 keeps 10 m ahead of the ego on its heading at its speed, and a pedestrian that starts 8 m ahead and 3 m
 right of the ego and walks along CARLA +x (its heading) from rest at ``pedestrian_accel_mps2``. The LiDAR
 "sees" a vertical wall 12 m ahead of the ego (ego frame) plus a ground ring, so pointmaps are known.
-Files follow the release layout: ``anno/NNNNN.json.gz``, ``camera/rgb_*/NNNNN.jpg``, ``lidar/NNNNN.npy``.
+Files follow the release layout: ``anno/NNNNN.json.gz``, ``camera/rgb_*/NNNNN.jpg``, ``lidar/NNNNN.npy``,
+and ``camera/depth_*/NNNNN.png`` with nothing nearer than 255 m (no box is occluded).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import cv2
 import numpy as np
 
 from vlga.data.bench2drive.rig import B2D_CAMERAS, B2D_LIDAR, CAMERA_FOLDERS, CameraSpec, Mount
+from vlga.data.bench2drive.visibility import depth_path
 
 LEAD_CAR_ID, PEDESTRIAN_ID, EGO_ID = 100, 200, 1
 LEAD_GAP_M = 10.0
@@ -61,7 +63,8 @@ def ego_pose(route: SynthRoute, t_s: float) -> tuple[float, float, float]:
 def write_synth_route(root: str | Path, route: SynthRoute = SynthRoute()) -> Path:
     """Write the route under ``root / route.name``; returns the route folder."""
     folder = Path(root) / route.name
-    for sub in ["anno", "lidar", *(f"camera/{name}" for name in CAMERA_FOLDERS.values())]:
+    depth_folders = [name.replace("rgb_", "depth_") for name in CAMERA_FOLDERS.values()]
+    for sub in ["anno", "lidar", *(f"camera/{name}" for name in [*CAMERA_FOLDERS.values(), *depth_folders])]:
         (folder / sub).mkdir(parents=True, exist_ok=True)
     cameras = {cam: CameraSpec(spec.mount, spec.fov_deg, route.image_hw[1], route.image_hw[0])
                for cam, spec in B2D_CAMERAS.items()}
@@ -80,6 +83,8 @@ def write_synth_route(root: str | Path, route: SynthRoute = SynthRoute()) -> Pat
         for i, (cam, spec) in enumerate(cameras.items()):
             image_path = folder / "camera" / CAMERA_FOLDERS[cam] / f"{frame:05d}.jpg"
             cv2.imwrite(str(image_path), _image(spec, i, frame))
+            depth = np.full((spec.height, spec.width), 255, dtype=np.uint8)
+            cv2.imwrite(str(depth_path(folder, cam, frame)), depth)
     return folder
 
 
