@@ -5,7 +5,6 @@ import math
 from datetime import datetime
 from types import SimpleNamespace
 
-import numpy as np
 import pytest
 from test_agent import AHEAD, STRAIGHT, FakePlanner, _input, set_route
 
@@ -31,7 +30,8 @@ def _write_config(folder, **extra):
 
 
 def _agent(monkeypatch, conf):
-    monkeypatch.setattr("vlga.closed_loop.agent.load_planner", lambda config, checkpoint: FakePlanner(STRAIGHT))
+    monkeypatch.setattr("vlga.closed_loop.agent.load_planner",
+                        lambda config, checkpoint: FakePlanner(STRAIGHT))
     agent = VLGAAgent("localhost", 2000)
     set_route(agent, AHEAD)
     agent.setup(conf)
@@ -94,8 +94,8 @@ def test_metric_info_is_what_the_official_tool_reads(tmp_path, monkeypatch, acce
     path = tmp_path / "eval" / save_name / "metric_info.json"
     data = json.loads(path.read_text())
     assert list(data) == [str(k) for k in range(len(accels))]  # one entry per agent step, in order
-    assert set(data["0"]) == {"acceleration", "angular_velocity", "forward_vector", "right_vector", "location",
-                              "rotation"}
+    assert set(data["0"]) == {"acceleration", "angular_velocity", "forward_vector", "right_vector",
+                              "location", "rotation"}
     assert data["59"]["location"] == [pytest.approx(0.5 * accels[-1] * (0.05 * 59) ** 2), 0.0, 0.0]
     # The official script's arithmetic (vlga.closed_loop.smoothness, equal to it on its golden files),
     # fed the way it is: <metric_dir>/<record save_name>/metric_info.json.

@@ -33,8 +33,10 @@ def _route_plan(route, options):
     yaw = math.radians(route.start_yaw_deg)
     points = [np.array(route.start_xy) + (5.0 * k - 5.0) * np.array([math.cos(yaw), math.sin(yaw)])
               for k in range(len(options))]
-    gps = [({"lat": GEO.to_gnss(*p)[0], "lon": GEO.to_gnss(*p)[1], "z": 0.0}, o) for p, o in zip(points, options)]
-    world = [(SimpleNamespace(location=SimpleNamespace(x=p[0], y=p[1], z=0.0)), o) for p, o in zip(points, options)]
+    gps = [({"lat": GEO.to_gnss(*p)[0], "lon": GEO.to_gnss(*p)[1], "z": 0.0}, o)
+           for p, o in zip(points, options)]
+    world = [(SimpleNamespace(location=SimpleNamespace(x=p[0], y=p[1], z=0.0)), o)
+             for p, o in zip(points, options)]
     return gps, world
 
 

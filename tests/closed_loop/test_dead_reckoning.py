@@ -1,4 +1,5 @@
-"""Past waypoints by dead reckoning: the arithmetic on an analytic arc, and immunity to the harness's GNSS noise."""
+"""Past waypoints by dead reckoning: its arithmetic on an analytic arc, and immunity to the harness's GNSS
+noise."""
 
 import math
 
@@ -48,7 +49,8 @@ def test_dead_reckoned_past_waypoints_match_the_exact_ones_on_an_arc():
 def _noisy_input(ego_xy, rng, speed=5.0):
     data = _input(ego_xy, speed)
     lat, lon = GEO.to_gnss(*ego_xy)
-    data["GPS"] = (0, np.array([lat + rng.normal(0, GNSS_SIGMA_DEG), lon + rng.normal(0, GNSS_SIGMA_DEG), 0.0]))
+    noise = rng.normal(0.0, GNSS_SIGMA_DEG, size=2)
+    data["GPS"] = (0, np.array([lat + noise[0], lon + noise[1], 0.0]))
     return data
 
 
@@ -62,13 +64,14 @@ def test_past_waypoints_under_the_harness_gnss_noise(tmp_path, monkeypatch, past
     set_route(agent, AHEAD)
     agent.setup(str(tmp_path / "agent.yaml"))
     rng = np.random.default_rng(0)
-    start, heading = np.array([100.0, 50.0]), np.array([math.cos(math.radians(30.0)), math.sin(math.radians(30.0))])
+    yaw = math.radians(30.0)
+    start, heading = np.array([100.0, 50.0]), np.array([math.cos(yaw), math.sin(yaw)])
     for k in range(60):  # 5 m/s along the 30 deg heading _input's compass reports
         agent.run_step(_noisy_input(start + 5.0 * DT_S * k * heading, rng), DT_S * k)
     batch = planner.calls[-1][0]
     past = batch["ego_past_traj"][0].numpy()
     now = start + 5.0 * DT_S * 59 * heading
-    exact = world_to_vlga(now - 5.0 * np.array([2.0, 1.5, 1.0, 0.5])[:, None] * heading, now, math.radians(30.0))
+    exact = world_to_vlga(now - 5.0 * np.array([2.0, 1.5, 1.0, 0.5])[:, None] * heading, now, yaw)
     np.testing.assert_allclose(exact, [[0.0, -10.0], [0.0, -7.5], [0.0, -5.0], [0.0, -2.5]], atol=1e-9)
     assert batch["ego_past_mask"].all()
     error = np.abs(past - exact).max()
@@ -81,5 +84,6 @@ def test_past_waypoints_under_the_harness_gnss_noise(tmp_path, monkeypatch, past
 def test_unknown_past_source_is_one_line(tmp_path, monkeypatch):
     monkeypatch.setattr("vlga.closed_loop.agent.load_planner", lambda config, checkpoint: None)
     (tmp_path / "agent.yaml").write_text("checkpoint: m.safetensors\npast_source: imu\n")
-    with pytest.raises(ConfigError, match=r"agent\.yaml\.past_source: 'imu' is not one of gnss, dead_reckoning"):
+    message = r"agent\.yaml\.past_source: 'imu' is not one of gnss, dead_reckoning"
+    with pytest.raises(ConfigError, match=message):
         VLGAAgent("localhost", 2000).setup(str(tmp_path / "agent.yaml"))

@@ -75,14 +75,17 @@ CURVE = np.stack([8.0 * (1 - np.cos(0.2 * np.arange(1, 7))), 8.0 * np.sin(0.2 * 
 def test_default_aim_rule_is_the_zoos_segment_midpoint():
     out = TrajectoryController().step(CURVE, 5.0, target_xy=CURVE[-1] * 10)
     np.testing.assert_array_equal(out.aim, zoo_aim(CURVE))
-    nearest = TrajectoryController(ControllerConfig(aim_rule="nearest_waypoint")).step(CURVE, 5.0, CURVE[-1] * 10)
+    nearest_rule = TrajectoryController(ControllerConfig(aim_rule="nearest_waypoint"))
+    nearest = nearest_rule.step(CURVE, 5.0, CURVE[-1] * 10)
     np.testing.assert_array_equal(nearest.aim, CURVE[np.argmin(np.abs(np.linalg.norm(CURVE, axis=1) - 4.0))])
-    assert bearing(nearest.aim) > bearing(out.aim) > 0  # the nearest-waypoint rule aims farther into the curve
+    assert bearing(nearest.aim) > bearing(out.aim) > 0  # nearest-waypoint aims farther into the curve
     # Equal distance from 4 m for two midpoints: the first one wins, as in the zoo's strict comparison.
     tie = np.stack([np.zeros(6), 2.0 * np.arange(1, 7)], axis=1)  # midpoints 3, 5, 7 ... m: 3 and 5 tie
-    np.testing.assert_array_equal(TrajectoryController().step(tie, 5.0, np.array([0.0, 20.0])).aim, zoo_aim(tie))
+    tied = TrajectoryController().step(tie, 5.0, np.array([0.0, 20.0]))
+    np.testing.assert_array_equal(tied.aim, zoo_aim(tie))
 
 
 def test_unknown_aim_rule_is_refused():
-    with pytest.raises(ValueError, match="aim_rule: 'midpoint' is not one of segment_midpoint, nearest_waypoint"):
+    message = "aim_rule: 'midpoint' is not one of segment_midpoint, nearest_waypoint"
+    with pytest.raises(ValueError, match=message):
         TrajectoryController(ControllerConfig(aim_rule="midpoint"))

@@ -6,6 +6,7 @@ import json
 import math
 
 from conftest import fast
+
 from vlga.cli import main
 from vlga.data.bench2drive.synth import SynthRoute, write_synth_route
 
@@ -25,7 +26,9 @@ def test_geometry_stage_trains_on_bench2drive_routes_from_the_shipped_config(wor
     # Like the official file: val only, so train is every other route folder under root.
     (root / OFFICIAL_SPLIT).write_text(json.dumps({"val": [routes[2].name]}))
     args = ["fit", "--config", "configs/geometry_stage.yaml", "--data", "configs/data/bench2drive.yaml",
-            "--data.init_args.root", str(root), *fast("--trainer.max_steps", "2", "--trainer.log_every_n_steps", "1", "--trainer.limit_val_batches", "0")]
+            "--data.init_args.root", str(root),
+            *fast("--trainer.max_steps", "2", "--trainer.log_every_n_steps", "1",
+                  "--trainer.limit_val_batches", "0")]
     assert main(args) == 0
     metrics = next(workdir.glob("runs/geometry_stage/version_*/metrics.csv"))
     losses = [float(row["train/loss"]) for row in csv.DictReader(metrics.open()) if row.get("train/loss")]

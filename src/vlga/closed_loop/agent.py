@@ -127,7 +127,7 @@ class VLGAAgent(AutonomousAgent):
                             target, self.device)
         self.last_output = self.controller.step(self._plan(batch), frame.speed, target)
         self.step += 1
-        # The leaderboard's base class finds the ego actor (``hero_actor``); without it there is nothing to log.
+        # The leaderboard's base class finds the ego actor (``hero_actor``); without one nothing is logged.
         hero = getattr(self, "hero_actor", None)
         if self.metric_info is not None and hero is not None:
             self.metric_info.add(self.step, actor_metric_frame(hero))

@@ -5,10 +5,10 @@ Lateral: aim at one waypoint, picked by ``aim_rule``; its bearing, normalised to
 positive to the right (CARLA's steer sign), is the turn controller's error. ``segment_midpoint`` (default,
 the zoo's ``PIDController``): of the segments between consecutive waypoints, the one whose midpoint is
 nearest ``aim_dist_m`` from the ego (the first on a tie), and its near end. ``nearest_waypoint``: the
-waypoint nearest ``aim_dist_m``; on a curve it is about one waypoint farther out, so it steers harder. The route
-target's bearing replaces it when it asks for less steering, or when it disagrees with the direction of the
-trajectory's last segment by more than ``angle_thresh`` and is closer than ``dist_thresh_m`` (a turn the
-trajectory has not started yet).
+waypoint nearest ``aim_dist_m``; on a curve it is about one waypoint farther out, so it steers harder.
+The route target's bearing replaces it when it asks for less steering, or when it disagrees with the
+direction of the trajectory's last segment by more than ``angle_thresh`` and is closer than
+``dist_thresh_m`` (a turn the trajectory has not started yet).
 Longitudinal: the desired speed is the mean speed along the trajectory; brake when it is below
 ``brake_speed_mps`` or the ego is more than ``brake_ratio`` times faster; otherwise the speed controller
 acts on the speed shortfall clipped to [0, ``clip_delta_mps``]. ``max_speed_mps`` cuts the throttle above

@@ -10,9 +10,9 @@ import torch
 
 from vlga.conventions.rig import CAMERAS
 from vlga.data.bench2drive import Bench2DriveDataset
+from vlga.data.bench2drive.boxes import detection_class
 from vlga.data.bench2drive.commands import b2d_command_index, three_way_command
 from vlga.data.bench2drive.rig import B2D_CAMERAS
-from vlga.data.bench2drive.boxes import detection_class
 from vlga.data.bench2drive.synth import LEAD_CAR_ID, PEDESTRIAN_ID, SynthRoute, write_synth_route
 from vlga.data.classes import CLASS_INDEX
 from vlga.data.errors import DataError
@@ -61,7 +61,8 @@ def test_turning_ego_gives_arc_waypoints_and_the_route_command(tmp_path, yaw_rat
     right = v / w * (1 - np.cos(w * t)) - LIDAR_BEHIND_EGO_M * np.sin(w * t)
     np.testing.assert_allclose(sample["ego_fut_traj"].numpy(), np.stack([right, forward], 1), atol=1e-4)
     # A curve under LANEFOLLOW: the trajectory rule would call it a turn, the route (and the agent) straight.
-    assert driving_command(sample["ego_fut_traj"].numpy(), sample["ego_fut_mask"].numpy()) == trajectory_command
+    trajectory = sample["ego_fut_traj"].numpy(), sample["ego_fut_mask"].numpy()
+    assert driving_command(*trajectory) == trajectory_command
     assert sample["command"].item() == 2
     # CARLA's clockwise yaw rate becomes CCW-positive; centripetal acceleration points into the turn.
     assert sample["ego_yaw_rate"].item() == pytest.approx(-w, abs=1e-6)
@@ -113,11 +114,13 @@ def test_walker_speed_over_the_last_recorded_frame_along_its_heading(tmp_path):
 
 def test_zoo_class_set_where_nuscenes_has_the_class():
     def cls(kind, type_id="", base_type=None):
-        return detection_class({"class": kind, "type_id": type_id, **({"base_type": base_type} if base_type else {})})
+        extra = {"base_type": base_type} if base_type else {}
+        return detection_class({"class": kind, "type_id": type_id, **extra})
     assert cls("traffic_sign", "static.prop.warningconstruction") == "traffic_cone"
     assert cls("traffic_sign", "static.prop.trafficwarning") == "traffic_cone"
     assert cls("traffic_sign", "static.prop.constructioncone") == "traffic_cone"
-    assert cls("traffic_sign", "traffic.stop") is None and cls("traffic_light", "traffic.traffic_light") is None
+    assert cls("traffic_sign", "traffic.stop") is None
+    assert cls("traffic_light", "traffic.traffic_light") is None
     assert cls("vehicle", "vehicle.ford.ambulance", "van") == "car" and cls("walker") == "pedestrian"
     assert cls("vehicle", "vehicle.mitsubishi.fusorosa", "bus") == "bus"  # nuScenes class, kept
 
@@ -166,7 +169,8 @@ def test_official_split_file_lists_val_and_train_is_every_other_route(tmp_path):
     with pytest.raises(DataError) as err:
         Bench2DriveDataset(tmp_path, "test", HW, split_file=OFFICIAL_SPLIT)
     message = str(err.value)
-    assert "\n" not in message and message.startswith(f"{tmp_path / OFFICIAL_SPLIT}: no split 'test' (has: val")
+    assert "\n" not in message
+    assert message.startswith(f"{tmp_path / OFFICIAL_SPLIT}: no split 'test' (has: val")
 
 
 def test_split_file_and_errors(tmp_path):

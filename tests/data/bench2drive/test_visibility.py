@@ -13,7 +13,8 @@ from vlga.data.bench2drive.visibility import DepthView, box_corners, depth_path,
 
 #: A 64 x 36 pinhole looking along CARLA world +x from the origin (standard frame: x right, y down, z fwd).
 K = np.array([[30.0, 0.0, 32.0], [0.0, 30.0, 18.0], [0.0, 0.0, 1.0]])
-WORLD_TO_CAM = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+WORLD_TO_CAM = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [1.0, 0.0, 0.0, 0.0],
+                         [0.0, 0.0, 0.0, 1.0]])
 
 
 def view(depth_m):

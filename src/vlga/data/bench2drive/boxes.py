@@ -86,7 +86,8 @@ def world_centers(anno: Anno, path: Path) -> dict[int, np.ndarray]:
 def agent_boxes(anno: Anno, path: Path, world_to_lidar: np.ndarray, max_distance_m: float,
                 previous_centers: dict[int, np.ndarray] | None = None, dt_s: float = 0.1,
                 depth_views: list[DepthView] | None = None) -> Agents:
-    """Detection-class actors of this frame within ``max_distance_m`` of its ego, in ``world_to_lidar``'s frame.
+    """This frame's detection-class actors within ``max_distance_m`` of its ego, in ``world_to_lidar``'s
+    frame.
 
     Ids are CARLA actor ids (unique within a route). With ``depth_views`` only the boxes the zoo's
     visibility test passes are kept; every kept box counts as visible. Vehicles' velocity is their
@@ -108,7 +109,8 @@ def agent_boxes(anno: Anno, path: Path, world_to_lidar: np.ndarray, max_distance
             raise DataError(f"{path}: '{where}center/extent/rotation' must have 3 values each")
         if not _in_range(npc, ego, max_distance_m, path, where):
             continue
-        if depth_views is not None and not is_visible(box_corners(center_w, extent, rotation[2]), depth_views):
+        corners = box_corners(center_w, extent, rotation[2])
+        if depth_views is not None and not is_visible(corners, depth_views):
             continue
         center = transform_points(world_to_lidar, center_w[None])[0]
         heading_w = carla_heading(rotation[2])
