@@ -18,7 +18,7 @@ WORLD_TO_CAM = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [1.0, 0.0,
 
 
 def view(depth_m):
-    return DepthView(K, WORLD_TO_CAM, np.full((36, 64), depth_m, dtype=np.float32))
+    return DepthView(K, WORLD_TO_CAM, (36, 64), np.full((36, 64), depth_m, dtype=np.float32))
 
 
 def test_corners_are_the_turned_box():
@@ -39,6 +39,15 @@ def test_occluded_far_or_behind_boxes_are_not_visible():
     assert not is_visible(behind, [view(255.0)])
     far = box_corners(np.array([80.0, 0.0, 0.0]), np.array([1.0, 1.0, 1.0]), 0.0)
     assert not is_visible(far, [view(255.0)])  # beyond the 75 m render depth: every corner is outside
+
+
+def test_a_camera_no_corner_lands_in_is_not_decoded(tmp_path):
+    missing = DepthView(K, WORLD_TO_CAM, (36, 64), tmp_path / "never_written.png")
+    behind = box_corners(np.array([-10.0, 0.0, 0.0]), np.array([1.0, 1.0, 1.0]), 0.0)
+    assert not is_visible(behind, [missing])  # reading the file would raise: it does not exist
+    ahead = box_corners(np.array([10.0, 0.0, 0.0]), np.array([1.0, 1.0, 1.0]), 0.0)
+    with pytest.raises(FileNotFoundError, match="never_written.png: depth image not found"):
+        is_visible(ahead, [missing])
 
 
 @pytest.mark.parametrize("visibility", [True, False])

@@ -36,7 +36,7 @@ from vlga.data.bench2drive.targets import (
     lidar_origins,
     lidar_world_to_vlga,
 )
-from vlga.data.bench2drive.visibility import DepthView, depth_path, read_depth, world_to_std_cam
+from vlga.data.bench2drive.visibility import DepthView, depth_path, world_to_std_cam
 from vlga.data.errors import DataError
 from vlga.data.geometry import transform_points
 from vlga.data.source import Agents, CameraView, SourceSample
@@ -150,15 +150,16 @@ class Bench2DriveSource:
                            self.frame_dt_s, views)
 
     def _depth_views(self, route: str, t: int, frame: Frame) -> list[DepthView]:
-        """The six depth cameras of frame ``t``: intrinsics, world -> camera and the depth image."""
+        """Frame ``t``'s six depth cameras: intrinsics, world -> camera, size, depth image (read lazily)."""
         anno, path = frame
         sensors = field(anno, "sensors", path)
         views = []
         for cam in CAMERAS:
             spec, where = field(sensors, cam, path, "sensors."), f"sensors.{cam}."
+            hw = int(field(spec, "image_size_y", path, where)), int(field(spec, "image_size_x", path, where))
             views.append(DepthView(matrix(spec, "intrinsic", path, where, (3, 3)),
-                                   world_to_std_cam(matrix(spec, "world2cam", path, where)),
-                                   read_depth(depth_path(self.root / route, cam, t))))
+                                   world_to_std_cam(matrix(spec, "world2cam", path, where)), hw,
+                                   depth_path(self.root / route, cam, t)))
         return views
 
     def _future_agents(self, route: str, t: int, future: list[Frame | None], w2l: np.ndarray

@@ -12,7 +12,6 @@ boxes seen at an angle.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -30,13 +29,28 @@ MAX_OUTSIDE_CORNERS = 7
 _DIAGONALS = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]])
 
 
-@dataclass(frozen=True)
 class DepthView:
-    """One camera of one frame: (3, 3) K, (4, 4) CARLA world -> standard camera frame, (H, W) depth m."""
+    """One camera of one frame: (3, 3) K, (4, 4) CARLA world -> standard camera frame, image (H, W), depth m.
 
-    k: np.ndarray
-    world_to_cam: np.ndarray
-    depth_m: np.ndarray
+    ``depth`` is an (H, W) array or a depth PNG path, decoded on first use: decoding dominates the cost, and a
+    camera no box corner lands in is never read.
+    """
+
+    def __init__(self, k: np.ndarray, world_to_cam: np.ndarray, hw: tuple[int, int],
+                 depth: np.ndarray | Path) -> None:
+        self.k = k
+        self.world_to_cam = world_to_cam
+        self.hw = hw
+        self._depth = depth
+
+    @property
+    def depth_m(self) -> np.ndarray:
+        if isinstance(self._depth, Path):
+            depth = read_depth(self._depth)
+            if depth.shape != self.hw:
+                raise DataError(f"{self._depth}: depth image is {depth.shape}, its camera {self.hw}")
+            self._depth = depth
+        return self._depth
 
 
 def depth_path(route_dir: Path, camera: str, frame: int) -> Path:
@@ -70,7 +84,7 @@ def world_to_std_cam(world2cam: np.ndarray) -> np.ndarray:
 def _camera_counts(corners: np.ndarray, view: DepthView) -> tuple[int, int]:
     """(visible, outside) corner counts in one camera."""
     cam = (view.world_to_cam[:3, :3] @ corners.T).T + view.world_to_cam[:3, 3]
-    h, w = view.depth_m.shape
+    h, w = view.hw
     visible = outside = 0
     for x, y, z in cam:
         if z <= 0:
