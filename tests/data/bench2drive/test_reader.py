@@ -10,11 +10,13 @@ import torch
 
 from vlga.conventions.rig import CAMERAS
 from vlga.data.bench2drive import Bench2DriveDataset
+from vlga.data.bench2drive.boxes import detection_class
 from vlga.data.bench2drive.commands import b2d_command_index, three_way_command
 from vlga.data.bench2drive.rig import B2D_CAMERAS
-from vlga.data.bench2drive.synth import SynthRoute, write_synth_route
+from vlga.data.bench2drive.synth import LEAD_CAR_ID, PEDESTRIAN_ID, SynthRoute, write_synth_route
 from vlga.data.classes import CLASS_INDEX
 from vlga.data.errors import DataError
+from vlga.data.targets import driving_command
 
 HW = (18, 32)
 LIDAR_BEHIND_EGO_M = 0.39
@@ -49,8 +51,8 @@ def test_future_mask_ends_with_the_route(tmp_path):
     assert (sample["occupancy"][:3] <= 1).all()
 
 
-@pytest.mark.parametrize("yaw_rate_dps, command", [(20.0, 0), (-20.0, 1)])
-def test_turning_ego_gives_arc_waypoints_and_turn_command(tmp_path, yaw_rate_dps, command):
+@pytest.mark.parametrize("yaw_rate_dps, trajectory_command", [(20.0, 0), (-20.0, 1)])
+def test_turning_ego_gives_arc_waypoints_and_the_route_command(tmp_path, yaw_rate_dps, trajectory_command):
     v, w = 5.0, math.radians(yaw_rate_dps)
     sample = _dataset(tmp_path, speed_mps=v, yaw_rate_dps=yaw_rate_dps)[5]
     t = 0.5 * np.arange(1, 7)
@@ -58,7 +60,10 @@ def test_turning_ego_gives_arc_waypoints_and_turn_command(tmp_path, yaw_rate_dps
     forward = v / w * np.sin(w * t) + LIDAR_BEHIND_EGO_M * (1 - np.cos(w * t))
     right = v / w * (1 - np.cos(w * t)) - LIDAR_BEHIND_EGO_M * np.sin(w * t)
     np.testing.assert_allclose(sample["ego_fut_traj"].numpy(), np.stack([right, forward], 1), atol=1e-4)
-    assert sample["command"].item() == command
+    # A curve under LANEFOLLOW: the trajectory rule would call it a turn, the route (and the agent) straight.
+    trajectory = sample["ego_fut_traj"].numpy(), sample["ego_fut_mask"].numpy()
+    assert driving_command(*trajectory) == trajectory_command
+    assert sample["command"].item() == 2
     # CARLA's clockwise yaw rate becomes CCW-positive; centripetal acceleration points into the turn.
     assert sample["ego_yaw_rate"].item() == pytest.approx(-w, abs=1e-6)
     np.testing.assert_allclose(sample["ego_accel"].numpy(), [v * w, 0.0], atol=1e-5)
@@ -83,6 +88,41 @@ def test_boxes_in_lidar_frame(tmp_path):
     fut = sample["gt_fut_boxes"][0, labels.index(CLASS_INDEX["car"])].numpy()
     assert fut[1] == pytest.approx(12.5 + LIDAR_BEHIND_EGO_M, abs=1e-4)
     assert sample["gt_fut_boxes_mask"].all()
+
+
+def test_box_range_from_the_recorded_distance_and_future_masks_beyond_it(tmp_path):
+    # The lead car is 10 m from the ego's origin (its recorded 'distance') and 10.39 m from the LiDAR: the
+    # zoo's range test keeps it at a 10.2 m range. The pedestrian starts 8 m ahead and 3 m right of an ego
+    # driving at 8 m/s: hypot(8 - 4k, 3) m away at keyframe +0.5k s (5.0, 3.0, 5.0, 8.5, 12.4, 16.3 m).
+    write_synth_route(tmp_path, SynthRoute(speed_mps=8.0, num_frames=31))
+    sample = Bench2DriveDataset(tmp_path, "all", HW, max_box_distance_m=10.2)[0]
+    ids = sample["gt_instance"].tolist()
+    assert sorted(ids) == [LEAD_CAR_ID, PEDESTRIAN_ID]
+    assert sample["gt_fut_boxes_mask"][:, ids.index(PEDESTRIAN_ID)].tolist() == [True] * 4 + [False] * 2
+    assert sample["gt_fut_boxes_mask"][:, ids.index(LEAD_CAR_ID)].all()
+
+
+def test_walker_speed_over_the_last_recorded_frame_along_its_heading(tmp_path):
+    # From rest at 1 m/s^2 along CARLA +x (its heading): over 0.9..1.0 s it covers 0.095 m, 0.95 m/s; the
+    # 0.5 s keyframe gap would give 0.75 m/s.
+    sample = _dataset(tmp_path, speed_mps=5.0, start_yaw_deg=30.0, pedestrian_accel_mps2=1.0)[10]
+    walker = sample["gt_boxes"][sample["gt_instance"].tolist().index(PEDESTRIAN_ID)].numpy()
+    # World +x with the ego at CARLA yaw 30 deg is 120 deg from the LiDAR's +x (see the test above).
+    heading = np.array([math.cos(math.radians(120.0)), math.sin(math.radians(120.0))])
+    np.testing.assert_allclose(walker[7:], 0.95 * heading, atol=1e-4)
+
+
+def test_zoo_class_set_where_nuscenes_has_the_class():
+    def cls(kind, type_id="", base_type=None):
+        extra = {"base_type": base_type} if base_type else {}
+        return detection_class({"class": kind, "type_id": type_id, **extra})
+    assert cls("traffic_sign", "static.prop.warningconstruction") == "traffic_cone"
+    assert cls("traffic_sign", "static.prop.trafficwarning") == "traffic_cone"
+    assert cls("traffic_sign", "static.prop.constructioncone") == "traffic_cone"
+    assert cls("traffic_sign", "traffic.stop") is None
+    assert cls("traffic_light", "traffic.traffic_light") is None
+    assert cls("vehicle", "vehicle.ford.ambulance", "van") == "car" and cls("walker") == "pedestrian"
+    assert cls("vehicle", "vehicle.mitsubishi.fusorosa", "bus") == "bus"  # nuScenes class, kept
 
 
 def test_calibration_and_pointmap(tmp_path):
@@ -112,6 +152,25 @@ def test_images_are_rgb_at_model_size(tmp_path):
     assert images.shape == (6, 3, *HW) and images.dtype == torch.uint8
     # The synthetic pattern's green channel is 40 * camera index (BGR on disk, RGB here).
     assert abs(int(images[3, 1].float().mean()) - 120) <= 3
+
+
+OFFICIAL_SPLIT = "bench2drive_base_train_val_split.json"
+
+
+def test_official_split_file_lists_val_and_train_is_every_other_route(tmp_path):
+    # The base release's layout: <root>/v1/<Scenario_Town_Route_Weather>/, the zoo's val-only split file.
+    names = [f"v1/Accident_Town03_Route{i}_Weather{i}" for i in range(3)]
+    for name in names:
+        write_synth_route(tmp_path, SynthRoute(name=name, num_frames=6))
+    (tmp_path / OFFICIAL_SPLIT).write_text(json.dumps({"val": [names[1] + "/"]}))
+    train = Bench2DriveDataset(tmp_path, "train", HW, split_file=OFFICIAL_SPLIT)
+    val = Bench2DriveDataset(tmp_path, "val", HW, split_file=str(tmp_path / OFFICIAL_SPLIT))
+    assert train.routes == [names[0], names[2]] and val.routes == [names[1]]
+    with pytest.raises(DataError) as err:
+        Bench2DriveDataset(tmp_path, "test", HW, split_file=OFFICIAL_SPLIT)
+    message = str(err.value)
+    assert "\n" not in message
+    assert message.startswith(f"{tmp_path / OFFICIAL_SPLIT}: no split 'test' (has: val")
 
 
 def test_split_file_and_errors(tmp_path):

@@ -2,9 +2,11 @@
 
 The ego drives at constant speed on a circle of CARLA yaw rate ``yaw_rate_dps`` (0 = straight; positive =
 turning right, clockwise seen from above, as CARLA's left-handed world has it). Two actors: a car that
-keeps 10 m ahead of the ego on its heading at its speed, and a pedestrian standing still. The LiDAR
+keeps 10 m ahead of the ego on its heading at its speed, and a pedestrian that starts 8 m ahead and 3 m
+right of the ego and walks along CARLA +x (its heading) from rest at ``pedestrian_accel_mps2``. The LiDAR
 "sees" a vertical wall 12 m ahead of the ego (ego frame) plus a ground ring, so pointmaps are known.
-Files follow the release layout: ``anno/NNNNN.json.gz``, ``camera/rgb_*/NNNNN.jpg``, ``lidar/NNNNN.npy``.
+Files follow the release layout: ``anno/NNNNN.json.gz``, ``camera/rgb_*/NNNNN.jpg``, ``lidar/NNNNN.npy``,
+and ``camera/depth_*/NNNNN.png`` with nothing nearer than 255 m (no box is occluded).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import cv2
 import numpy as np
 
 from vlga.data.bench2drive.rig import B2D_CAMERAS, B2D_LIDAR, CAMERA_FOLDERS, CameraSpec, Mount
+from vlga.data.bench2drive.visibility import depth_path
 
 LEAD_CAR_ID, PEDESTRIAN_ID, EGO_ID = 100, 200, 1
 LEAD_GAP_M = 10.0
@@ -39,7 +42,9 @@ class SynthRoute:
     start_xy: tuple[float, float] = (100.0, -50.0)
     start_yaw_deg: float = 30.0
     image_hw: tuple[int, int] = (36, 64)
-    command_near: int = 4
+    #: ``RoadOption`` value of every frame, or one per frame.
+    command_near: int | tuple[int, ...] = 4
+    pedestrian_accel_mps2: float = 0.0
 
 
 def ego_pose(route: SynthRoute, t_s: float) -> tuple[float, float, float]:
@@ -58,7 +63,8 @@ def ego_pose(route: SynthRoute, t_s: float) -> tuple[float, float, float]:
 def write_synth_route(root: str | Path, route: SynthRoute = SynthRoute()) -> Path:
     """Write the route under ``root / route.name``; returns the route folder."""
     folder = Path(root) / route.name
-    for sub in ["anno", "lidar", *(f"camera/{name}" for name in CAMERA_FOLDERS.values())]:
+    depth_folders = [name.replace("rgb_", "depth_") for name in CAMERA_FOLDERS.values()]
+    for sub in ["anno", "lidar", *(f"camera/{name}" for name in [*CAMERA_FOLDERS.values(), *depth_folders])]:
         (folder / sub).mkdir(parents=True, exist_ok=True)
     cameras = {cam: CameraSpec(spec.mount, spec.fov_deg, route.image_hw[1], route.image_hw[0])
                for cam, spec in B2D_CAMERAS.items()}
@@ -68,13 +74,17 @@ def write_synth_route(root: str | Path, route: SynthRoute = SynthRoute()) -> Pat
         t = frame / route.frame_rate_hz
         x, y, yaw = ego_pose(route, t)
         ego_to_world = Mount(x, y, 0.0, yaw).matrix()
-        anno = _anno(route, t, ego_to_world, cameras, pedestrian)
+        command = route.command_near if isinstance(route.command_near, int) else route.command_near[frame]
+        walked = pedestrian + np.array([0.5 * route.pedestrian_accel_mps2 * t ** 2, 0.0, 0.0])
+        anno = _anno(route, t, ego_to_world, cameras, walked, command)
         with gzip.open(folder / "anno" / f"{frame:05d}.json.gz", "wt", encoding="utf-8") as f:
             json.dump(anno, f)
         np.save(folder / "lidar" / f"{frame:05d}.npy", points.astype(np.float32))
         for i, (cam, spec) in enumerate(cameras.items()):
             image_path = folder / "camera" / CAMERA_FOLDERS[cam] / f"{frame:05d}.jpg"
             cv2.imwrite(str(image_path), _image(spec, i, frame))
+            depth = np.full((spec.height, spec.width), 255, dtype=np.uint8)
+            cv2.imwrite(str(depth_path(folder, cam, frame)), depth)
     return folder
 
 
@@ -103,13 +113,15 @@ def _image(spec: CameraSpec, camera_index: int, frame: int) -> np.ndarray:
 
 
 def _box(kind: str, actor: int, center: np.ndarray, extent: tuple[float, float, float], yaw: float,
-         speed: float, extra: dict) -> dict:
+         speed: float, extra: dict, ego_xy: tuple[float, float]) -> dict:
+    """One ``bounding_boxes`` entry; the actor origin is its box centre, ``distance`` BEV to the ego's."""
     return {"class": kind, "id": str(actor), "center": center.tolist(), "location": center.tolist(),
-            "extent": list(extent), "rotation": [0.0, 0.0, yaw], "speed": speed, **extra}
+            "extent": list(extent), "rotation": [0.0, 0.0, yaw], "speed": speed,
+            "distance": math.hypot(center[0] - ego_xy[0], center[1] - ego_xy[1]), **extra}
 
 
 def _anno(route: SynthRoute, t: float, ego_to_world: np.ndarray, cameras: dict[str, CameraSpec],
-          pedestrian: np.ndarray) -> dict:
+          pedestrian: np.ndarray, command: int) -> dict:
     x, y, yaw = ego_pose(route, t)
     rate = math.radians(route.yaw_rate_dps)
     lidar_to_ego = B2D_LIDAR.matrix()
@@ -125,20 +137,20 @@ def _anno(route: SynthRoute, t: float, ego_to_world: np.ndarray, cameras: dict[s
     ahead = _ego_offset(route, t, 20.0, 0.0)
     boxes = [
         _box("ego_vehicle", EGO_ID, np.array([x, y, CAR_EXTENT[2]]), CAR_EXTENT, yaw, route.speed_mps,
-             {"world2ego": np.linalg.inv(ego_to_world).tolist()}),
-        _box("vehicle", LEAD_CAR_ID, lead, CAR_EXTENT, yaw, route.speed_mps, {"base_type": "car"}),
+             {"world2ego": np.linalg.inv(ego_to_world).tolist()}, (x, y)),
+        _box("vehicle", LEAD_CAR_ID, lead, CAR_EXTENT, yaw, route.speed_mps, {"base_type": "car"}, (x, y)),
         _box("walker", PEDESTRIAN_ID, pedestrian + np.array([0.0, 0.0, PEDESTRIAN_EXTENT[2]]),
-             PEDESTRIAN_EXTENT, 0.0, 0.0, {}),
-        _box("traffic_light", 300, ahead, (0.5, 0.5, 2.0), 0.0, 0.0, {}),
+             PEDESTRIAN_EXTENT, 0.0, 0.0, {}, (x, y)),
+        _box("traffic_light", 300, ahead, (0.5, 0.5, 2.0), 0.0, 0.0, {}, (x, y)),
     ]
     return {
         "x": x, "y": y, "theta": math.radians(yaw) + math.pi / 2, "speed": route.speed_mps,
         "throttle": 0.5, "steer": 0.0, "brake": 0.0, "reverse": False,
         "acceleration": [0.0, route.speed_mps * rate, 9.81], "angular_velocity": [0.0, 0.0, rate],
-        "command_near": route.command_near, "command_far": route.command_near,
+        "command_near": command, "command_far": command,
         "x_command_near": float(ahead[0]), "y_command_near": float(ahead[1]),
         "x_command_far": float(ahead[0]), "y_command_far": float(ahead[1]),
-        "x_target": float(ahead[0]), "y_target": float(ahead[1]), "next_command": route.command_near,
+        "x_target": float(ahead[0]), "y_target": float(ahead[1]), "next_command": command,
         "should_brake": False, "only_ap_brake": False, "weather": {},
         "bounding_boxes": boxes, "sensors": sensors,
     }
