@@ -14,6 +14,9 @@ import numpy as np
 CAMS = ["CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_FRONT_LEFT", "CAM_BACK", "CAM_BACK_LEFT", "CAM_BACK_RIGHT"]
 IMAGE_HW = (80, 100)
 K = [[100.0, 0.0, 50.0], [0.0, 100.0, 40.0], [0.0, 0.0, 1.0]]
+#: What a LiDAR file holds until a test writes its own points: one return 1 km below the sensor, beyond every
+#: depth range and box (an empty file is refused as truncated).
+PLACEHOLDER_POINT = np.array([[0.0, 0.0, -1000.0]])
 
 
 def quat_z(yaw: float) -> list[float]:
@@ -119,7 +122,7 @@ class MiniDataset:
                     f"lidar{j}", f"sample{k}", "cs-lidar", t, key, f"{folder}/LIDAR_TOP/{j}.pcd.bin", 0, 0
                 )
             )
-            self.write_points(lidar[-1], np.zeros((0, 3)))
+            self.write_points(lidar[-1], PLACEHOLDER_POINT)
         _link(lidar)
         self.lidar = lidar
         for cam in CAMS:

@@ -84,7 +84,8 @@ def moving_ego_dataset(tmp_path):
 
 def test_sweeps_are_motion_compensated_into_the_keyframe_lidar(moving_ego_dataset):
     tables = NuScenesTables(moving_ego_dataset, "v1.0-mini")
-    points = accumulate_sweeps(tables, tables.get("sample_data", "lidar2"), num_sweeps=10)
+    # One sweep back: lidar1; lidar0 before it holds only the fixture's placeholder return.
+    points = accumulate_sweeps(tables, tables.get("sample_data", "lidar2"), num_sweeps=1)
     expected = np.array([[1.05, 13.0, -1.55], [2.1, 23.0, -2.6], [-0.9, 23.0, -0.6]])
     np.testing.assert_allclose(points, expected, atol=1e-5)
     only_key = accumulate_sweeps(tables, tables.get("sample_data", "lidar2"), num_sweeps=0)
@@ -118,6 +119,6 @@ def test_point_lands_at_known_pixel_through_each_cameras_own_ego_pose(moving_ego
 def test_first_keyframe_without_earlier_sweeps_uses_what_exists(moving_ego_dataset):
     tables = NuScenesTables(moving_ego_dataset, "v1.0-mini")
     first = tables.get("sample_data", "lidar0")
-    assert first["prev"] == "" and len(accumulate_sweeps(tables, first, num_sweeps=10)) == 0
+    assert first["prev"] == "" and len(accumulate_sweeps(tables, first, num_sweeps=10)) == 1  # its own point
     sample = nuscenes_builder(tables, SampleConfig(image_hw=(40, 50), num_sweeps=10)).build("sample0")
     assert sample.arrays["pointmap_offsets"].tolist() == [0] * 7

@@ -14,14 +14,25 @@ LIDAR_COLUMNS = 5
 
 
 def load_lidar_points(path: str | Path) -> np.ndarray:
-    """Read a nuScenes LiDAR file -> (N, 5) float32 in that sweep's LIDAR_TOP frame."""
+    """Read a nuScenes LiDAR file -> (N, 5) float32 in that sweep's LIDAR_TOP frame.
+
+    The byte length is checked before the values are: a file cut at a multiple of 4 bytes would otherwise
+    read as fewer points. An empty file, or any non-finite value, is refused too.
+    """
     path = Path(path)
-    if not path.exists():
+    if not path.is_file():
         raise DataFileNotFoundError(f"{path}: LiDAR file not found")
-    raw = np.fromfile(path, dtype=np.float32)
-    if raw.size % LIDAR_COLUMNS:
-        raise DataError(f"{path}: {raw.nbytes} bytes is not a whole number of float32x5 points (truncated?)")
-    return raw.reshape(-1, LIDAR_COLUMNS)
+    point_bytes = LIDAR_COLUMNS * np.dtype("<f4").itemsize
+    size = path.stat().st_size
+    if size == 0 or size % point_bytes:
+        raise DataError(f"{path}: {size} bytes is not a positive whole number of {point_bytes}-byte float32x5 "
+                        f"points (truncated or empty?); re-download or re-extract this file")
+    points = np.fromfile(path, dtype="<f4").reshape(-1, LIDAR_COLUMNS)
+    bad = ~np.isfinite(points).all(axis=1)
+    if bad.any():
+        raise DataError(f"{path}: point {int(np.argmax(bad))} of {len(points)} is not finite "
+                        f"({int(bad.sum())} such points); the file is corrupt, re-download it")
+    return points
 
 
 def write_lidar_points(path: str | Path, points: np.ndarray) -> None:

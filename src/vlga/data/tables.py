@@ -65,6 +65,18 @@ _FIELDS: dict[str, tuple[str, ...]] = {
 }
 
 
+#: Numeric fields checked when a table is read: (table, field, length); rotations must also be non-zero.
+_VECTORS = (
+    ("ego_pose", "translation", 3),
+    ("ego_pose", "rotation", 4),
+    ("calibrated_sensor", "translation", 3),
+    ("calibrated_sensor", "rotation", 4),
+    ("sample_annotation", "translation", 3),
+    ("sample_annotation", "size", 3),
+    ("sample_annotation", "rotation", 4),
+)
+
+
 @dataclass(frozen=True)
 class Frame:
     """One sensor reading's poses: sensor -> ego and ego -> global, (4, 4) each, plus time in seconds."""
@@ -90,6 +102,8 @@ class NuScenesTables:
         self.tables: dict[str, list[Record]] = {}
         for name in REQUIRED_TABLES:
             self.tables[name] = _load_table(table_dir / f"{name}.json", _FIELDS.get(name, ("token",)))
+        for name, field, length in _VECTORS:
+            _check_vectors(table_dir / f"{name}.json", self.tables[name], field, length)
         for name in OPTIONAL_TABLES:
             path = table_dir / f"{name}.json"
             self.tables[name] = _load_table(path, ("token",)) if path.exists() else []
@@ -226,6 +240,36 @@ def _load_table(path: Path, fields: tuple[str, ...]) -> list[Record]:
         if missing:
             raise DataError(f"{path}: record {i} lacks field '{missing[0]}'")
     return rows
+
+
+def _check_vectors(path: Path, rows: list[Record], field: str, length: int) -> None:
+    """Every row's ``field`` is ``length`` finite numbers (a rotation quaternion also non-zero), or one
+    DataError naming the file, the record's token and the field."""
+    if not rows:
+        return
+    try:
+        values = np.asarray([r[field] for r in rows], dtype=np.float64)
+        bad = ~np.isfinite(values).all(axis=1) if values.shape[1:] == (length,) else None
+    except (TypeError, ValueError):
+        bad = None
+    if bad is None:  # ragged or non-numeric: find the first offender row by row
+        bad = np.array([not _is_vector(r[field], length) for r in rows])
+    elif field == "rotation":
+        bad |= np.linalg.norm(np.nan_to_num(values), axis=1) < 1e-6
+    if bad.any():
+        row = rows[int(np.argmax(bad))]
+        what = "a zero quaternion" if field == "rotation" and _is_vector(row[field], length) else \
+            f"not {length} finite numbers"
+        raise DataError(f"{path}: record {row['token']!r} field '{field}' = {row[field]!r} is {what}; "
+                        f"fix or remove the record")
+
+
+def _is_vector(value: Any, length: int) -> bool:
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return False
+    return array.shape == (length,) and bool(np.isfinite(array).all())
 
 
 def _load_splits(path: Path) -> dict[str, list[str]] | None:
