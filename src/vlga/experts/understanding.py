@@ -103,10 +103,11 @@ class UnderstandingExpert(Expert):
 
     @staticmethod
     def _tokenizer(config: UnderstandingConfig) -> Tokenizer:
+        # The demo tokenizer only goes with the demo model: a checkpoint's token ids are its tokenizer's.
         if config.tokenizer:
             tok = load_tokenizer(config.tokenizer)
-        elif config.checkpoint and (Path(config.checkpoint) / "tokenizer.json").is_file():
-            tok = load_tokenizer(Path(config.checkpoint) / "tokenizer.json")
+        elif config.checkpoint:
+            tok = load_tokenizer(Path(config.checkpoint) / "tokenizer.json", "understanding.checkpoint")
         else:
             tok = demo_tokenizer()
         # UniDriveVLA appends its view tags to Qwen's vocabulary as ordinary added tokens.

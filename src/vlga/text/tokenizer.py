@@ -17,14 +17,18 @@ QWEN_SPECIAL_TOKENS = (
 DEMO_VOCAB_SIZE = 1024
 
 
-def load_tokenizer(path: str | Path) -> Tokenizer:
-    """A tokenizer.json file (or a directory holding one)."""
+def load_tokenizer(path: str | Path, key: str = "understanding.tokenizer") -> Tokenizer:
+    """A tokenizer.json file (or a directory holding one); ``key`` is the config key that named it."""
     path = Path(path)
     if path.is_dir():
         path = path / "tokenizer.json"
     if not path.is_file():
-        raise FileNotFoundError(f"tokenizer: {path} does not exist")
-    return Tokenizer.from_file(str(path))
+        raise FileNotFoundError(f"{path}: missing; {key} needs its tokenizer.json (copy it from the model's "
+                                f"Hugging Face snapshot, or name one with understanding.tokenizer)")
+    try:
+        return Tokenizer.from_file(str(path))
+    except Exception as exc:  # the Rust parser raises a bare Exception for any malformed file
+        raise ValueError(f"{path}: not a readable tokenizer.json ({str(exc).splitlines()[0]})") from None
 
 
 def demo_tokenizer() -> Tokenizer:

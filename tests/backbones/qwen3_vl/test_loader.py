@@ -156,3 +156,36 @@ def test_tensor_of_the_wrong_dtype_kind_is_named_from_the_header(reference, tmp_
     with pytest.raises(CheckpointError, match=re.escape(f"1 of the wrong dtype (first: '{key}' is torch.int64, "
                                                          "the model expects float)")):
         load_qwen3_vl(path)
+
+
+def test_snapshot_without_its_tokenizer_is_refused(reference, tmp_path):
+    """The demo tokenizer's special ids agree with this snapshot's config, so falling back to it would run on
+    wrong token ids silently: a checkpoint's tokenizer.json is required, and the message names it."""
+    _, directory = reference
+    path = single_file_copy(directory, tmp_path, lambda s: None)
+    (path / "tokenizer.json").unlink()
+    with pytest.raises(FileNotFoundError) as exc:
+        load_qwen3_vl(path)
+    message = str(exc.value)
+    assert str(path / "tokenizer.json") in message and "missing" in message and "\n" not in message
+
+
+def test_tokenizer_beyond_the_embedding_table_is_refused(reference, tmp_path):
+    _, directory = reference
+    path = single_file_copy(directory, tmp_path, lambda s: None)
+    from tokenizers import Tokenizer
+
+    tok = Tokenizer.from_file(str(path / "tokenizer.json"))
+    tok.add_tokens([f"<extra_{i}>" for i in range(8)])
+    tok.save(str(path / "tokenizer.json"))
+    with pytest.raises(ValueError, match="beyond vocab_size 1024"):
+        load_qwen3_vl(path)
+
+
+def test_unreadable_tokenizer_is_one_line(reference, tmp_path):
+    _, directory = reference
+    path = single_file_copy(directory, tmp_path, lambda s: None)
+    (path / "tokenizer.json").write_text('{"version": "1.0", "model": ')
+    with pytest.raises(ValueError, match="tokenizer.json: not a readable tokenizer.json") as exc:
+        load_qwen3_vl(path)
+    assert "\n" not in str(exc.value)
