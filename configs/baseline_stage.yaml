@@ -21,6 +21,9 @@ model:
     weight_decay: 1.0e-7
     warmup_steps: 20
 data: data/demo.yaml
+# last.ckpt every N optimizer steps, at each epoch's end and on SIGTERM: `--ckpt_path last` resumes mid-epoch.
+checkpoint:
+  every_n_train_steps: 20
 trainer:
   accelerator: auto
   devices: 1

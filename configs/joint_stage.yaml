@@ -17,6 +17,9 @@ model:
     warmup_steps: 20
   init_from: runs/geometry_stage
 data: data/demo.yaml
+# last.ckpt every N optimizer steps, at each epoch's end and on SIGTERM: `--ckpt_path last` resumes mid-epoch.
+checkpoint:
+  every_n_train_steps: 20
 trainer:
   accelerator: auto
   devices: 1

@@ -6,6 +6,7 @@ model:
   optimizer: {lr: 5.0e-5, weight_decay: 1.0e-7, warmup_steps: 500}
   init_from: runs/bench2drive_geometry_base
 data: ../data/bench2drive.yaml
+checkpoint: {every_n_train_steps: 200}   # last.ckpt every 200 steps, at epoch ends and on SIGTERM
 trainer:
   accelerator: gpu
   devices: 8

@@ -5,6 +5,7 @@ model:
   policy: ../model/vlga_large.yaml
   optimizer: {lr: 1.0e-4, weight_decay: 1.0e-7, warmup_steps: 500}
 data: ../data/nuscenes.yaml
+checkpoint: {every_n_train_steps: 200}   # last.ckpt every 200 steps, at epoch ends and on SIGTERM
 trainer:
   accelerator: gpu
   devices: 8

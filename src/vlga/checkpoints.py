@@ -108,8 +108,17 @@ def inference_state_dict(policy: VLGAPolicy) -> dict[str, torch.Tensor]:
     return {k: v.detach().contiguous().cpu() for k, v in policy.state_dict().items() if not k.startswith(drop)}
 
 
-def export_safetensors(policy: VLGAPolicy, out: str | Path) -> Path:
+def check_export_target(out: str | Path, overwrite: bool = False) -> Path:
+    """``out`` as a path an export may write: not a directory, and not an existing file unless ``overwrite``."""
     out = Path(out)
-    if out.exists():
-        raise CheckpointError(f"{out}: already exists; refusing to overwrite (choose another --out)")
+    if out.is_dir():
+        raise CheckpointError(f"{out}: --out names a directory; give a .safetensors file path")
+    if out.exists() and not overwrite:
+        raise CheckpointError(f"{out}: already exists; choose another --out, or pass --force to replace it")
+    return out
+
+
+def export_safetensors(policy: VLGAPolicy, out: str | Path, overwrite: bool = False) -> Path:
+    """Write the inference weights to ``out`` atomically (see :func:`check_export_target`)."""
+    out = check_export_target(out, overwrite)
     return atomic_write_bytes(out, save(inference_state_dict(policy), metadata={"format": "pt", "producer": "vlga"}))

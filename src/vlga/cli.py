@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+
+from vlga.cli_args import ArgumentParser
 
 LIGHTNING = ("fit", "validate", "test", "predict")
 TOOLS: dict[str, str] = {
@@ -27,38 +28,50 @@ def _tool(target: str) -> Callable[[list[str]], int]:
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
-    """Exceptions that mean bad input, printed as one line with exit status 2: vlga's config, checkpoint and
-    data errors are ValueErrors; a config-derived missing key is a KeyError; plug-in registry errors; plus the
-    parser's own errors."""
+    """Exceptions that mean bad input, printed as one line with exit status 2: vlga's config, checkpoint,
+    data, result and usage errors are ValueErrors; a config-derived missing key is a KeyError; plug-in
+    registry errors are LookupErrors; a file that cannot be read or written is an OSError; plus
+    jsonargparse's own errors."""
     from jsonargparse import ArgumentError
 
-    from vlga.registry import RegistryError
-
-    return (ValueError, KeyError, RegistryError, FileNotFoundError, ArgumentError)
+    return (ValueError, LookupError, OSError, ArgumentError)
 
 
 def _one_line(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        return f"{exc.filename}: {exc.strerror}"
     text = str(exc).strip() or type(exc).__name__
-    return " ".join(line.strip() for line in text.splitlines() if line.strip())
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    if len(lines) > 1 and lines[0].startswith("Caught ") and "Original Traceback" in text:
+        # Re-raised from a DataLoader worker: the message carries the worker's traceback; its last line is
+        # "<module>.<ErrorType>: <the message>".
+        last = lines[-1]
+        return last.split(": ", 1)[1] if ": " in last and last.split(": ", 1)[0].endswith(("Error", "Exception")) \
+            else last
+    return " ".join(lines)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The one entry point and the one error path: bad input of any command -> ``error: <one line>`` on
+    stderr, exit status 2, no traceback."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
         print(USAGE)
         return 0 if argv else 2
     command = argv[0]
+    if command not in TOOLS and command not in LIGHTNING:
+        print(f"error: unknown command '{command}'. {USAGE}", file=sys.stderr)
+        return 2
     try:
         if command in TOOLS:
             return int(_tool(TOOLS[command])(argv[1:]) or 0)
-        if command in LIGHTNING:
-            build_cli(argv)
-            return 0
+        build_cli(argv)
+        return 0
+    except SystemExit as exc:  # --help, or a parser that exits by itself
+        return exc.code if isinstance(exc.code, int) else 0 if exc.code is None else 2
     except _user_errors() as exc:
         print(f"error: {_one_line(exc)}", file=sys.stderr)
         return 2
-    print(f"error: unknown command '{command}'. {USAGE}", file=sys.stderr)
-    return 2
 
 
 # --- Lightning -----------------------------------------------------------------------------------------
@@ -74,56 +87,72 @@ def default_data_module(parser) -> None:
 
 
 def build_cli(args: list[str], run: bool = True):
-    from lightning.pytorch.callbacks import ModelCheckpoint
     from lightning.pytorch.cli import LightningCLI
 
+    from vlga.checkpoints import latest_checkpoint
     from vlga.data.sample_datamodule import SampleDataModule
+    from vlga.training.checkpointing import AtomicCheckpointIO, RunCheckpoint
     from vlga.training.module import VLGAModule
+    from vlga.weights import CheckpointError
 
     class VLGACLI(LightningCLI):
         def add_arguments_to_parser(self, parser) -> None:
             default_data_module(parser)
+            # Every run keeps last.ckpt (what test, resume and export find): `checkpoint:` in the YAML.
+            parser.add_lightning_class_args(RunCheckpoint, "checkpoint")
 
-        def _find_checkpoint(self) -> None:
+        def _instantiate_trainer(self, config, callbacks):
+            # Every checkpoint the trainer writes or reads: atomic writes, weights-only reads.
+            plugins = config.get("plugins") or []
+            config["plugins"] = [*(plugins if isinstance(plugins, list) else [plugins]), AtomicCheckpointIO()]
+            return super()._instantiate_trainer(config, callbacks)
+
+        def _resolve_checkpoint(self, required: bool) -> None:
+            """``--ckpt_path last`` (or none, for evaluation): the newest last.ckpt of this config's runs."""
             sub = self.config_init[self.subcommand]
-            if sub.get("ckpt_path"):
+            given = sub.get("ckpt_path")
+            if given and given != "last":
                 return
-            from vlga.checkpoints import latest_checkpoint
-
-            found = latest_checkpoint(run_dir(self.trainer))
+            if given is None and not required:
+                return
+            try:
+                found = latest_checkpoint(run_dir(self.trainer))
+            except CheckpointError as exc:
+                raise CheckpointError(f"--ckpt_path {given or '(none given)'}: {exc}") from None
             print(f"using checkpoint {found}")
             sub["ckpt_path"] = str(found)
 
+        def before_fit(self) -> None:
+            self._resolve_checkpoint(required=False)
+
         def before_test(self) -> None:
-            self._find_checkpoint()
+            self._resolve_checkpoint(required=True)
 
         def before_validate(self) -> None:
-            self._find_checkpoint()
+            self._resolve_checkpoint(required=True)
 
         def before_predict(self) -> None:
-            self._find_checkpoint()
+            self._resolve_checkpoint(required=True)
 
     # Passing the process's own argv explicitly makes LightningCLI warn about a double source.
     args_or_none = None if args == sys.argv[1:] else args
-    # Every run keeps last.ckpt (what test, resume and export find), besides any callbacks its YAML lists; the
-    # module adds its EMA itself (configure_callbacks).
-    shared = {"callbacks": [ModelCheckpoint(save_last=True, filename="{epoch}-{step}")]}
     # Subclass mode: a plain `data:` block is the nuScenes/demo module; Bench2Drive names its class_path.
+    # The module adds its EMA itself (configure_callbacks).
     return VLGACLI(VLGAModule, SampleDataModule, subclass_mode_data=True, args=args_or_none, run=run,
-                   seed_everything_default=0, trainer_defaults=shared,
-                   save_config_kwargs={"overwrite": True}, parser_kwargs={"exit_on_error": False})
+                   seed_everything_default=0, save_config_kwargs={"overwrite": True},
+                   parser_kwargs={"exit_on_error": False})
 
 
 # --- tools ---------------------------------------------------------------------------------------------
 def experts_main(argv: list[str]) -> int:
-    argparse.ArgumentParser(prog="vlga experts", description="List registered experts and their origin.").parse_args(argv)
+    ArgumentParser(prog="vlga experts", description="List registered experts and their origin.").parse_args(argv)
     from vlga.experts import available
 
     return _print_registry(available())
 
 
 def backbones_main(argv: list[str]) -> int:
-    argparse.ArgumentParser(prog="vlga backbones",
+    ArgumentParser(prog="vlga backbones",
                             description="List registered geometry backbones and their origin.").parse_args(argv)
     from vlga.backbones import available
 
@@ -139,28 +168,35 @@ def _print_registry(entries) -> int:
 
 
 def export_main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="vlga export",
+    p = ArgumentParser(prog="vlga export",
                                 description="Export inference weights (EMA when present, without training-only "
                                             "parts such as the pointmap decoder) to safetensors.")
     p.add_argument("--ckpt", required=True, help="a .ckpt file or a run directory (its newest last.ckpt)")
-    p.add_argument("--out", required=True, help="output .safetensors path (never overwritten)")
+    p.add_argument("--out", required=True, help="output .safetensors path (not overwritten without --force)")
+    p.add_argument("--force", action="store_true", help="replace an existing --out file")
     args = p.parse_args(argv)
-    from vlga.checkpoints import export_safetensors, latest_checkpoint, load_policy
+    from vlga.checkpoints import check_export_target, export_safetensors, latest_checkpoint, load_policy
 
+    check_export_target(args.out, args.force)  # before the policy is built, not after
     src = latest_checkpoint(args.ckpt)
-    out = export_safetensors(load_policy(src), args.out)
+    out = export_safetensors(load_policy(src), args.out, overwrite=args.force)
     print(f"exported {src} -> {out}")
     return 0
 
 
 def visualize_main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="vlga visualize",
+    p = ArgumentParser(prog="vlga visualize",
                                 description="Write PNGs: trajectories on the front camera, BEV, cameras + pointmap.")
     p.add_argument("--config", action="append", required=True, help="the run's config(s), as given to vlga fit")
     p.add_argument("--ckpt", default=None, help="checkpoint or run directory (default: the run's latest)")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--num", type=int, default=4, help="number of validation samples")
+    p.add_argument("--force", action="store_true", help="write into a non-empty --out directory")
     args = p.parse_args(argv)
+    out = Path(args.out)
+    if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not args.force)):
+        raise ValueError(f"{out}: --out " + ("names a file; give a directory" if not out.is_dir() else
+                                             "is not empty; choose another, or pass --force to write into it"))
     import torch
 
     from vlga.checkpoints import load_weights
@@ -172,7 +208,6 @@ def visualize_main(argv: list[str]) -> int:
     load_weights(policy, args.ckpt or run_dir(cli.trainer))
     policy.eval()
     dm.setup("validate")
-    out = Path(args.out)
     written = 0
     for batch in dm.val_dataloader():
         if written >= args.num:

@@ -6,6 +6,7 @@ import re
 import numpy as np
 import pytest
 
+from vlga.cli import main as cli_main
 from vlga.closed_loop import b2d_score
 from vlga.closed_loop.records import RouteRecord
 from vlga.closed_loop.smoothness import route_comfort, route_efficiency
@@ -172,7 +173,7 @@ def test_printed_table_names_the_protocol(tmp_path, capsys):
     assert "protocol 0.0.4 (Bench2Drive Release 0.0.4" in capsys.readouterr().out
     assert b2d_score.main([result, "--protocol", "pre-0.0.3"]) == 0
     assert "protocol pre-0.0.3 (Bench2Drive tools before v0.0.3" in capsys.readouterr().out
-    assert b2d_score.main([result, "--protocol", "0.0.5"]) == 2
+    assert cli_main(["b2d-score", result, "--protocol", "0.0.5"]) == 2
     assert "invalid choice: '0.0.5'" in capsys.readouterr().err
 
 
@@ -195,7 +196,7 @@ def test_junction_data_without_a_needed_route_is_an_error(tmp_path, capsys):
     result = _write(tmp_path, [_record(5, "T_Junction", "Failed", 70.0, 70.0, "r5")])
     junction = tmp_path / "junction.json"
     junction.write_text(json.dumps({"6": 0.5}))
-    assert b2d_score.main([str(result), "--junction-completion", str(junction)]) == 2
+    assert cli_main(["b2d-score", str(result), "--junction-completion", str(junction)]) == 2
     err = capsys.readouterr().err
     assert "junction.json: no entry for route 5" in err and err.count("\n") == 1
 
@@ -215,7 +216,7 @@ def test_unknown_status_warns_and_counts_as_failed(tmp_path, capsys):
 def test_duplicate_route_is_an_error_naming_route_and_files(tmp_path, capsys):
     first = _write(tmp_path, [_record(4, "EnterActorFlow", "Failed", 10.0, 10.0, "a"), RECORDS[0]], "a.json")
     second = _write(tmp_path, [RECORDS[3]], "b.json")
-    assert b2d_score.main([str(first), str(second)]) == 2
+    assert cli_main(["b2d-score", str(first), str(second)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "route 4 has 2 records" in err
     assert f"{first}, {second}" in err and "--duplicates" in err
@@ -259,7 +260,7 @@ def test_json_has_every_figure_unrounded(tmp_path, capsys):
                             "Efficiency": 95.0, "Comfortness": None}
     assert data["tab4"] == {"Merging": None, "Overtaking": 50.0, "Emergency Brake": 0.0, "Give Way": None,
                             "Traffic Sign": None, "Mean": None}
-    assert b2d_score.main([str(result), "--json", str(result)]) == 2  # never over a result file
+    assert cli_main(["b2d-score", str(result), "--json", str(result)]) == 2  # never over a result file
     assert "would overwrite a result file" in capsys.readouterr().err
     assert json.loads(result.read_text())["_checkpoint"]["records"][0]["route_id"] == "RouteScenario_1_rep0"
 
@@ -285,13 +286,13 @@ def test_bad_inputs_are_one_line_errors(tmp_path, capsys, content, message):
     path = tmp_path / ("missing.json" if content is None else "bad.json")
     if content is not None:
         path.write_text(content)
-    assert b2d_score.main([str(path)]) == 2
+    assert cli_main(["b2d-score", str(path)]) == 2
     err = capsys.readouterr().err
     assert re.search(message, err) and err.count("\n") == 1
 
 
 def test_missing_metric_info_is_reported(tmp_path, capsys):
-    assert b2d_score.main([str(_write(tmp_path, RECORDS[:1])), "--metric-dir", str(tmp_path / "none")]) == 2
+    assert cli_main(["b2d-score", str(_write(tmp_path, RECORDS[:1])), "--metric-dir", str(tmp_path / "none")]) == 2
     assert "r1/metric_info.json: file not found" in capsys.readouterr().err
 
 

@@ -10,12 +10,12 @@ import pytest
 import torch
 
 from vlga import atomic
+from vlga.cli import main as cli_main
 from vlga.data import store
 from vlga.data.dataset import NuScenesDataset
 from vlga.data.errors import DataError
 from vlga.data.prepare import main, prepare
 from vlga.data.sample import PreparedSample, SampleConfig
-from vlga.data.synth import main as synth_main
 
 CONFIG = SampleConfig(image_hw=(28, 50), num_sweeps=2)
 
@@ -23,7 +23,7 @@ CONFIG = SampleConfig(image_hw=(28, 50), num_sweeps=2)
 @pytest.fixture(scope="module")
 def prepared(tiny_synth, tmp_path_factory):
     out = tmp_path_factory.mktemp("prepared")
-    manifest = prepare(tiny_synth, "v1.0-mini", out, workers=2, config=CONFIG, progress=False)
+    manifest = prepare(tiny_synth, "v1.0-mini", out, workers=2, config=CONFIG, progress=False).manifest
     return out, manifest
 
 
@@ -40,21 +40,18 @@ def test_manifest_counts_and_checksums(prepared):
 
 def test_resume_skips_verified_and_rebuilds_missing(tiny_synth, tmp_path):
     first = prepare(tiny_synth, "v1.0-mini", tmp_path, config=CONFIG, splits=["val"], progress=False)
-    assert first["reused"] == 0
+    assert first.reused == 0
     victim = min((tmp_path / "samples").iterdir())
     victim.unlink()
     min((tmp_path / "samples").iterdir()).write_bytes(b"junk")
     again = prepare(tiny_synth, "v1.0-mini", tmp_path, config=CONFIG, splits=["val"], progress=False)
-    assert again["reused"] == 3 and again["sha256"] == first["sha256"]
-    changed = prepare(
-        tiny_synth,
-        "v1.0-mini",
-        tmp_path,
-        config=SampleConfig(image_hw=(28, 50), num_sweeps=1),
-        splits=["val"],
-        progress=False,
-    )
-    assert changed["reused"] == 0
+    assert again.reused == 3 and again.manifest == first.manifest
+    other = SampleConfig(image_hw=(28, 50), num_sweeps=1)
+    with pytest.raises(DataError, match="another input or config"):
+        prepare(tiny_synth, "v1.0-mini", tmp_path, config=other, splits=["val"], progress=False)
+    changed = prepare(tiny_synth, "v1.0-mini", tmp_path, config=other, splits=["val"], progress=False,
+                      force=True)
+    assert changed.reused == 0
 
 
 def test_prepared_equals_on_the_fly(prepared, tiny_synth, tmp_path):
@@ -109,26 +106,15 @@ def test_crash_during_write_leaves_no_file(tmp_path, monkeypatch):
 
 
 def test_cli_errors_are_one_line_exit_2(tmp_path, capsys):
-    assert (
-        main(
-            [
-                "--root",
-                str(tmp_path / "nowhere"),
-                "--version",
-                "v1.0-mini",
-                "--out",
-                str(tmp_path / "o"),
-                "--no-progress",
-            ]
-        )
-        == 2
-    )
+    argv = ["prepare", "--root", str(tmp_path / "nowhere"), "--version", "v1.0-mini", "--out", str(tmp_path / "o"),
+            "--no-progress"]
+    assert cli_main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: ") and "nowhere" in err and "\n" not in err
     (tmp_path / "taken" / "v1.0-mini").mkdir(parents=True)
-    assert synth_main(["--out", str(tmp_path / "taken"), "--scenes", "2"]) == 2
+    assert cli_main(["synth", "--out", str(tmp_path / "taken"), "--scenes", "2"]) == 2
     assert capsys.readouterr().err.startswith("error: ")
-    assert synth_main(["--out", str(tmp_path / "x"), "--scenes", "1"]) == 2
+    assert cli_main(["synth", "--out", str(tmp_path / "x"), "--scenes", "1"]) == 2
 
 
 def test_cli_prepare_succeeds(tiny_synth, tmp_path, capsys):

@@ -20,7 +20,6 @@ policy (``records.py``). A status the leaderboard does not write is warned about
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from collections.abc import Mapping, Sequence
@@ -29,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from vlga.atomic import atomic_write_bytes
+from vlga.cli_args import ArgumentParser
 from vlga.closed_loop.abilities import (
     DEFAULT_PROTOCOL,
     PROTOCOLS,
@@ -124,8 +124,8 @@ def score_results(results: Sequence[str | Path], *, routes: str | Path | None = 
                        "counted as failed" for r in records if not status_is_known(r.status)))
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="vlga b2d-score", description=__doc__.split("\n\n")[0])
+def _parser() -> ArgumentParser:
+    p = ArgumentParser(prog="vlga b2d-score", description=__doc__.split("\n\n")[0])
     p.add_argument("results", nargs="+", type=Path, help="leaderboard result JSON(s) of one evaluation")
     p.add_argument("--routes", type=Path, help="routes XML, for route id -> scenario type")
     p.add_argument("--metric-dir", type=Path, help="folder of <save_name>/metric_info.json, for Comfortness")
@@ -138,6 +138,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--avg-l2", type=float, help="open-loop average L2 (m) for the first Tab. 3 column")
     p.add_argument("--json", type=Path, help="also write every figure (unrounded) to this JSON file")
     p.add_argument("--name", default="VLGA (Ours)", help="method name in the table rows")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --json file")
     return p
 
 
@@ -171,30 +172,20 @@ def format_scores(scores: Bench2DriveScores, name: str = "VLGA (Ours)") -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Print Tab. 3 and Tab. 4 rows; 0 on success, 2 (one-line error on stderr) on bad or missing input."""
-    try:
-        args = _parser().parse_args(argv)
-    except SystemExit as exc:  # --help, or a usage error argparse has already printed
-        return int(exc.code or 0)
-    try:
-        if args.json and args.json.resolve() in {p.resolve() for p in args.results}:
-            raise ResultError(f"{args.json}: --json would overwrite a result file")
-        scores = score_results(args.results, routes=args.routes, metric_dir=args.metric_dir,
-                               junction_completion=args.junction_completion, total_routes=args.total_routes,
-                               protocol=args.protocol, duplicates=args.duplicates or "error",
-                               avg_l2=args.avg_l2)
-    except ResultError as exc:
-        print(f"vlga b2d-score: {exc}", file=sys.stderr)
-        return 2
+    """Print Tab. 3 and Tab. 4 rows (bad or missing input raises; `vlga.cli` prints it as one line)."""
+    args = _parser().parse_args(argv)
+    if args.json and args.json.resolve() in {p.resolve() for p in args.results}:
+        raise ResultError(f"{args.json}: --json would overwrite a result file")
+    if args.json and args.json.exists() and not args.force:
+        raise ResultError(f"{args.json}: already exists; pass --force to overwrite it")
+    scores = score_results(args.results, routes=args.routes, metric_dir=args.metric_dir,
+                           junction_completion=args.junction_completion, total_routes=args.total_routes,
+                           protocol=args.protocol, duplicates=args.duplicates or "error", avg_l2=args.avg_l2)
     for warning in scores.warnings:
         print(f"vlga b2d-score: warning: {warning}", file=sys.stderr)
     print(format_scores(scores, args.name))
     if args.json:
-        try:
-            atomic_write_bytes(args.json, (json.dumps(scores.to_json(), indent=2) + "\n").encode())
-        except OSError as exc:
-            print(f"vlga b2d-score: {args.json}: cannot write ({exc.strerror})", file=sys.stderr)
-            return 2
+        atomic_write_bytes(args.json, (json.dumps(scores.to_json(), indent=2) + "\n").encode())
     return 0
 
 

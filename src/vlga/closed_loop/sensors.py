@@ -77,7 +77,16 @@ def camera_image(bgra: np.ndarray, image_hw: tuple[int, int], jpeg_quality: int)
 
 def read_sensors(input_data: dict[str, Any], image_hw: tuple[int, int], jpeg_quality: int) -> SensorFrame:
     """Decode the leaderboard's ``{id: (frame, data)}`` dict."""
-    images = np.stack([camera_image(_payload(input_data, cam), image_hw, jpeg_quality) for cam in CAMERAS])
+    frames = {cam: np.asarray(_payload(input_data, cam)) for cam in CAMERAS}
+    for cam, frame in frames.items():
+        spec = B2D_CAMERAS[cam]
+        # The intrinsics are the declared sensor's, scaled: a frame of another aspect ratio would be resized
+        # into the wrong geometry.
+        if frame.ndim != 3 or frame.shape[2] < 3 or \
+                abs(frame.shape[1] * spec.height - frame.shape[0] * spec.width) >= max(spec.width, spec.height):
+            raise ValueError(f"input_data: camera '{cam}' frame has shape {frame.shape}, not an (H, W, 4) image "
+                             f"of the declared sensor's {spec.width}x{spec.height} aspect ratio")
+    images = np.stack([camera_image(frames[cam], image_hw, jpeg_quality) for cam in CAMERAS])
     gnss = np.asarray(_payload(input_data, GNSS_ID), dtype=np.float64)
     imu = np.asarray(_payload(input_data, IMU_ID), dtype=np.float64)
     if gnss.shape[0] < 2 or imu.shape != (7,):

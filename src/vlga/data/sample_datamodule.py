@@ -6,7 +6,7 @@ from abc import ABC, abstractmethod
 
 import lightning as L
 import torch
-from torch.utils.data import DataLoader
+from torchdata.stateful_dataloader import StatefulDataLoader
 
 from vlga.data.action_stats import action_stats
 from vlga.data.collate import Collate, SampleTransform
@@ -61,9 +61,11 @@ class SampleDataModule(L.LightningDataModule, ABC):
         if stage in (None, "fit", "validate"):
             self._dataset(self.val_split)
 
-    def _loader(self, split: str, shuffle: bool) -> DataLoader:
+    def _loader(self, split: str, shuffle: bool) -> StatefulDataLoader:
+        """The one loader: stateful, so Lightning's step-level checkpoints hold how far into the epoch the
+        loader got and a resumed run continues with the next batch, not the epoch's first."""
         dataset = self._dataset(split)
-        return DataLoader(
+        return StatefulDataLoader(
             dataset,
             batch_size=self.batch_size,
             sampler=EpochShuffleSampler(len(dataset), self.shuffle_seed) if shuffle else None,
@@ -74,16 +76,16 @@ class SampleDataModule(L.LightningDataModule, ABC):
             drop_last=shuffle,
         )
 
-    def train_dataloader(self) -> DataLoader:
+    def train_dataloader(self) -> StatefulDataLoader:
         return self._loader(self.train_split, shuffle=True)
 
-    def val_dataloader(self) -> DataLoader:
+    def val_dataloader(self) -> StatefulDataLoader:
         return self._loader(self.val_split, shuffle=False)
 
-    def test_dataloader(self) -> DataLoader:
+    def test_dataloader(self) -> StatefulDataLoader:
         return self._loader(self.val_split, shuffle=False)
 
-    def predict_dataloader(self) -> DataLoader:
+    def predict_dataloader(self) -> StatefulDataLoader:
         return self._loader(self.val_split, shuffle=False)
 
     def on_after_batch_transfer(self, batch: dict, dataloader_idx: int) -> dict:

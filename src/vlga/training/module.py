@@ -66,6 +66,7 @@ class VLGAModule(pl.LightningModule):
         self._metrics = None
         self._predictions: list[dict[str, Any]] = []
         self.init_from, self.init_strict = init_from, init_strict
+        self._base_seed = torch.initial_seed()
 
     def configure_callbacks(self) -> list[pl.Callback]:
         """The callbacks every stage shares; one instance per module, so fit, test and resume share its state."""
@@ -85,8 +86,15 @@ class VLGAModule(pl.LightningModule):
             planner.set_action_stats(stats["mean"], stats["std"])
 
     # --- training -----------------------------------------------------------------------------------
+    def on_fit_start(self) -> None:
+        self._base_seed = torch.initial_seed()  # what seed_everything set, before any step reseeds
+
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> torch.Tensor:
+        # A step's randomness (flow-matching noise and times) is a function of (seed, step) alone, so a run
+        # resumed from any step-level checkpoint draws what the uninterrupted run drew.
+        torch.manual_seed(self._base_seed + self.global_step)
         total, parts = self.policy.losses(batch, self.stage.active)
+        _check_finite(total, parts, self.global_step)
         bs = batch["images"].shape[0]
         self.log("train/loss", total, prog_bar=True, batch_size=bs)
         for k, v in parts.items():
@@ -101,7 +109,12 @@ class VLGAModule(pl.LightningModule):
             self.log(f"val/{k}", v, batch_size=bs, sync_dist=True)
 
     def configure_optimizers(self):
-        total = self.trainer.estimated_stepping_batches if self._trainer is not None else 1
+        total = 1
+        if self._trainer is not None:
+            total = self.trainer.estimated_stepping_batches
+            # Counting the batches built the train loader before a resumed run's loops are restored, and the
+            # fit loop would then never give it the checkpoint's position in the epoch: have it built again.
+            self.trainer.fit_loop._combined_loader = None
         return build_optimizer(self, self.optimizer_config, int(total))
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
@@ -190,6 +203,20 @@ class VLGAModule(pl.LightningModule):
         path = Path(self.report_dir or self._report_directory()) / f"predictions_rank{self.global_rank}.json"
         atomic_write_bytes(path, json.dumps(rows, indent=1).encode())
         print(f"predictions for {len(rows)} samples written to {path}")
+
+
+class NonFiniteLossError(ValueError):
+    """A training loss became NaN or inf; raised before the optimizer step, so no checkpoint holds it."""
+
+
+def _check_finite(total: torch.Tensor, parts: dict[str, torch.Tensor], step: int) -> None:
+    if bool(torch.isfinite(total)):
+        return
+    bad = [k for k, v in parts.items() if not bool(torch.isfinite(v).all())]
+    term, value = (bad[0], parts[bad[0]]) if bad else ("total", total)
+    raise NonFiniteLossError(f"step {step}: loss term '{term}' is {float(value)}; training stopped before "
+                             f"the update and the last good last.ckpt is kept (continue with --ckpt_path last "
+                             f"after lowering model.optimizer.lr or fixing the data)")
 
 
 def _plain(obj: Any) -> Any:

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import argparse
-import sys
 import time
 from collections.abc import Sequence
 
+from vlga.cli_args import ArgumentParser
 from vlga.data.errors import DataError
 from vlga.data.synth.cache import DEMO_VERSION, demo_root
 from vlga.data.synth.writer import SynthConfig, generate
@@ -15,28 +14,22 @@ __all__ = ["DEMO_VERSION", "SynthConfig", "demo_root", "generate", "main"]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """CLI: ``vlga synth --out DIR [--scenes N] [--seed S] [--keyframes K]``; errors -> one line, exit 2."""
-    parser = argparse.ArgumentParser(
-        prog="vlga synth", description="Write a synthetic nuScenes-format dataset."
-    )
+    """CLI: ``vlga synth --out DIR [--scenes N] [--seed S] [--keyframes K]``."""
+    parser = ArgumentParser(prog="vlga synth", description="Write a synthetic nuScenes-format dataset.")
     parser.add_argument("--out", required=True)
     parser.add_argument("--scenes", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--keyframes", type=int, default=20)
     args = parser.parse_args(argv)
-    try:
-        if args.scenes < 2 or args.keyframes < 2:
-            raise DataError("--scenes and --keyframes must each be at least 2 (one train and one val scene)")
-        config = SynthConfig(
-            num_scenes=args.scenes,
-            keyframes_per_scene=args.keyframes,
-            seed=args.seed,
-            val_scenes=max(1, args.scenes // 4),
-        )
-        start = time.perf_counter()
-        generate(args.out, config)
-    except (DataError, FileExistsError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    if args.scenes < 2 or args.keyframes < 2:
+        raise DataError("--scenes and --keyframes must each be at least 2 (one train and one val scene)")
+    config = SynthConfig(
+        num_scenes=args.scenes,
+        keyframes_per_scene=args.keyframes,
+        seed=args.seed,
+        val_scenes=max(1, args.scenes // 4),
+    )
+    start = time.perf_counter()
+    generate(args.out, config)
     print(f"wrote {args.scenes} scenes ({DEMO_VERSION}) to {args.out} in {time.perf_counter() - start:.1f} s")
     return 0
