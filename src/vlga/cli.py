@@ -65,6 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if command in TOOLS:
             return int(_tool(TOOLS[command])(argv[1:]) or 0)
+        check_configs(argv[1:])
         build_cli(argv)
         return 0
     except SystemExit as exc:  # --help, or a parser that exits by itself
@@ -75,6 +76,18 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 # --- Lightning -----------------------------------------------------------------------------------------
+def check_configs(args: Sequence[str]) -> None:
+    """Read every ``--config`` file and the YAML files it names first, so a syntax error is one line naming
+    its file and line (the Lightning parser reports it without the file)."""
+    from vlga.config import read_yaml_tree
+
+    for i, arg in enumerate(args):
+        path = args[i + 1] if arg == "--config" and i + 1 < len(args) else \
+            arg.partition("=")[2] if arg.startswith("--config=") else None
+        if path:
+            read_yaml_tree(path)
+
+
 def run_dir(trainer) -> Path:
     """Where this config's runs live (``<logger save_dir>/<name>``); its newest last.ckpt is "the run's"."""
     logger = trainer.logger
@@ -93,6 +106,7 @@ def build_cli(args: list[str], run: bool = True):
     from vlga.data.sample_datamodule import SampleDataModule
     from vlga.training.checkpointing import AtomicCheckpointIO, RunCheckpoint
     from vlga.training.module import VLGAModule
+    from vlga import weights
     from vlga.weights import CheckpointError
 
     class VLGACLI(LightningCLI):
@@ -100,6 +114,15 @@ def build_cli(args: list[str], run: bool = True):
             default_data_module(parser)
             # Every run keeps last.ckpt (what test, resume and export find): `checkpoint:` in the YAML.
             parser.add_lightning_class_args(RunCheckpoint, "checkpoint")
+
+        def _parse_ckpt_path(self) -> None:
+            # Lightning reads --ckpt_path here for its hyper-parameters, with torch.load: read it through
+            # vlga.weights first, so a truncated file or a pickle payload is one line, not a traceback.
+            sub = self.config.get("subcommand")
+            path = self.config[sub].get("ckpt_path") if sub else None
+            if path and path != "last":
+                weights.read_file(path)
+            super()._parse_ckpt_path()
 
         def _instantiate_trainer(self, config, callbacks):
             # Every checkpoint the trainer writes or reads: atomic writes, weights-only reads.

@@ -4,14 +4,59 @@ from __future__ import annotations
 
 import dataclasses
 import typing
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from pathlib import Path
 from typing import Any, TypeVar
+
+import yaml
 
 T = TypeVar("T")
 
 
 class ConfigError(ValueError):
     """A config key or value is wrong; the message names the key."""
+
+
+def read_yaml(path: str | Path) -> Any:
+    """A YAML file's content; a missing, unreadable or malformed file is one ConfigError naming it."""
+    path = Path(path)
+    try:
+        return yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: config file not found") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        problem = getattr(exc, "problem", None) or type(exc).__name__
+        raise ConfigError(f"{path}: not valid YAML ({where}{problem})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot be read ({exc})") from None
+
+
+def read_yaml_tree(path: str | Path) -> list[Path]:
+    """Read ``path`` and every existing ``.yaml`` file its values name (relative to it), recursively, each
+    once (see :func:`read_yaml`), so a syntax error anywhere is found naming its own file -> the files read."""
+    read: dict[Path, Path] = {}
+    todo = [Path(path)]
+    while todo:
+        current = todo.pop()
+        if current.resolve() in read:
+            continue
+        read[current.resolve()] = current
+        todo.extend(current.parent / v for v in _strings(read_yaml(current))
+                    if v.endswith((".yaml", ".yml")) and (current.parent / v).is_file())
+    return list(read.values())
+
+
+def _strings(value: Any) -> Iterator[str]:
+    if isinstance(value, str):
+        yield value
+    elif isinstance(value, Mapping):
+        for v in value.values():
+            yield from _strings(v)
+    elif isinstance(value, list):
+        for v in value:
+            yield from _strings(v)
 
 
 def from_dict(cls: type[T], data: Mapping[str, Any] | None, where: str) -> T:

@@ -14,10 +14,9 @@ from pathlib import Path
 from typing import Any
 
 import torch
-import yaml
 from torch import Tensor, nn
 
-from vlga.config import ConfigError, from_dict
+from vlga.config import ConfigError, from_dict, read_yaml
 from vlga.experts import registry
 from vlga.experts.base import Expert, Stream
 from vlga.mot.assembler import KVPrefix, MoT, MoTConfig
@@ -182,4 +181,4 @@ class VLGAPolicy(nn.Module):
 
 def load_policy_config(path: str | Path) -> PolicyConfig:
     """A ``configs/model/*.yaml`` file (the ``model.policy`` block) as a typed :class:`PolicyConfig`."""
-    return from_dict(PolicyConfig, yaml.safe_load(Path(path).read_text()), str(path))
+    return from_dict(PolicyConfig, read_yaml(path), str(path))

@@ -11,6 +11,7 @@ from typing import Any
 import lightning.pytorch as pl
 import torch
 
+from vlga import weights
 from vlga.atomic import atomic_write_bytes
 from vlga.checkpoints import CheckpointError, external_prefixes, load_weights
 from vlga.config import from_dict
@@ -18,6 +19,7 @@ from vlga.policy import PolicyConfig, VLGAPolicy
 from vlga.training.callbacks import EMA
 from vlga.training.optim import OptimizerConfig, build_optimizer
 from vlga.training.stage import Stage
+from vlga.weights import TensorInfo
 
 EGO_SOURCES = ("gt", "predicted")
 
@@ -134,10 +136,14 @@ class VLGAModule(pl.LightningModule):
             if current.get(prefix) != source:
                 raise CheckpointError(f"checkpoint left '{prefix}' to be loaded from {source}, but this model's "
                                       f"config loads it from {current.get(prefix)}; use the run's own config")
+        own = self.state_dict()
         if recorded:  # those tensors were loaded from their files when the experts were built
-            own = self.state_dict()
             prefixes = tuple(recorded)
             checkpoint["state_dict"].update({k: v for k, v in own.items() if k.startswith(prefixes)})
+        # Names, shapes and dtype kinds checked as every weights file is, before Lightning copies anything.
+        where = str(self.trainer.ckpt_path) if self._trainer is not None and self.trainer.ckpt_path else "checkpoint"
+        weights.check({k: TensorInfo.of(v) for k, v in checkpoint["state_dict"].items()},
+                      {k: TensorInfo.of(v) for k, v in own.items()}, where)
 
     # --- evaluation -----------------------------------------------------------------------------------
     def _planning_metrics(self):
