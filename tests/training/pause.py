@@ -1,5 +1,6 @@
-"""A callback the SIGKILL test puts into a real `vlga fit` process: once the step-level checkpoint of step
-``at`` is written it writes ``marker`` and waits there, so the test kills the run at a known point."""
+"""A callback the kill tests put into a real `vlga fit` process: once the step-level checkpoint of step
+``at`` is written it writes ``marker`` and waits there (until SIGTERM, if one comes), so the test signals
+the run at a known point."""
 
 import time
 from pathlib import Path
@@ -14,4 +15,6 @@ class PauseBeforeStep(Callback):
     def on_train_batch_start(self, trainer, pl_module, batch, batch_idx):
         if trainer.global_step == self.at:
             self.marker.write_text(str(trainer.global_step))
-            time.sleep(600)
+            deadline = time.monotonic() + 600
+            while not trainer.received_sigterm and time.monotonic() < deadline:
+                time.sleep(0.05)
