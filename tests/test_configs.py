@@ -28,13 +28,13 @@ def parse_only(args: list[str]):
     """LightningCLI's own parser and validation, without instantiating anything."""
     from lightning.pytorch.cli import LightningCLI
 
-    from vlga.cli import default_data_module
+    from vlga.cli import add_arguments
     from vlga.data.sample_datamodule import SampleDataModule
     from vlga.training.module import VLGAModule
 
     class ParseOnly(LightningCLI):
         def add_arguments_to_parser(self, parser):
-            default_data_module(parser)
+            add_arguments(parser)
 
         def instantiate_classes(self):
             pass

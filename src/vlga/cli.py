@@ -94,9 +94,14 @@ def run_dir(trainer) -> Path:
     return Path(logger.save_dir) / logger.name if logger is not None else Path(trainer.default_root_dir)
 
 
-def default_data_module(parser) -> None:
-    """A ``data:`` block without ``class_path`` is the nuScenes-format module (nuScenes or the demo set)."""
+def add_arguments(parser) -> None:
+    """vlga's additions to the Lightning parser: a ``data:`` block without ``class_path`` is the
+    nuScenes-format module (nuScenes or the demo set); ``checkpoint:`` configures the run's last.ckpt
+    (:class:`vlga.training.checkpointing.RunCheckpoint`), which every run keeps (test, resume and export find it)."""
+    from vlga.training.checkpointing import RunCheckpoint
+
     parser.set_defaults({"data": {"class_path": "vlga.data.datamodule.NuScenesDataModule"}})
+    parser.add_lightning_class_args(RunCheckpoint, "checkpoint")
 
 
 def build_cli(args: list[str], run: bool = True):
@@ -104,16 +109,14 @@ def build_cli(args: list[str], run: bool = True):
 
     from vlga.checkpoints import latest_checkpoint
     from vlga.data.sample_datamodule import SampleDataModule
-    from vlga.training.checkpointing import AtomicCheckpointIO, RunCheckpoint
+    from vlga.training.checkpointing import AtomicCheckpointIO
     from vlga.training.module import VLGAModule
     from vlga import weights
     from vlga.weights import CheckpointError
 
     class VLGACLI(LightningCLI):
         def add_arguments_to_parser(self, parser) -> None:
-            default_data_module(parser)
-            # Every run keeps last.ckpt (what test, resume and export find): `checkpoint:` in the YAML.
-            parser.add_lightning_class_args(RunCheckpoint, "checkpoint")
+            add_arguments(parser)
 
         def _parse_ckpt_path(self) -> None:
             # Lightning reads --ckpt_path here for its hyper-parameters, with torch.load: read it through

@@ -16,8 +16,8 @@ import torch
 
 from vlga.cli import main
 
-K = 2  # the stop; 3 batches an epoch, so the continuation finishes epoch 0 mid-way and crosses into epoch 1
-RUN = ["--config", "configs/joint_stage.yaml", "--model.init_from", "null", "--trainer.limit_train_batches", "3",
+K = 3  # the stop: 2 batches an epoch, so after epoch 1's first batch, and the continuation crosses into epoch 2
+RUN = ["--config", "configs/joint_stage.yaml", "--model.init_from", "null", "--trainer.limit_train_batches", "2",
        "--trainer.limit_val_batches", "0", "--trainer.log_every_n_steps", "1",
        "--trainer.enable_progress_bar", "false", "--trainer.enable_model_summary", "false"]
 

@@ -68,6 +68,13 @@ class RunCheckpoint(ModelCheckpoint):
                   f"`--ckpt_path last`", file=sys.stderr)
             raise SystemExit(SIGTERM_EXIT)
 
+    def on_save_checkpoint(self, trainer, pl_module, checkpoint: dict[str, Any]) -> None:
+        # After an epoch's last batch the next batch is the next epoch's first; a loader stopped by
+        # limit_train_batches (or drop_last) still holds its place in the finished epoch, which a resumed run
+        # must not continue from: it starts the next epoch afresh, as the uninterrupted run does.
+        if trainer.fit_loop.epoch_loop.batch_progress.is_last_batch:
+            checkpoint.get("loops", {}).get("fit_loop", {}).get("state_dict", {}).pop("combined_loader", None)
+
     def on_train_epoch_end(self, trainer, pl_module) -> None:
         """Saved at the epoch's last batch already."""
 
