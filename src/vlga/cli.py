@@ -45,9 +45,8 @@ def _one_line(exc: BaseException) -> str:
     if len(lines) > 1 and lines[0].startswith("Caught ") and "Original Traceback" in text:
         # Re-raised from a DataLoader worker: the message carries the worker's traceback; its last line is
         # "<module>.<ErrorType>: <the message>".
-        last = lines[-1]
-        return last.split(": ", 1)[1] if ": " in last and last.split(": ", 1)[0].endswith(("Error", "Exception")) \
-            else last
+        kind, sep, message = lines[-1].partition(": ")
+        return message if sep and kind.endswith(("Error", "Exception")) else lines[-1]
     return " ".join(lines)
 
 
@@ -107,11 +106,11 @@ def add_arguments(parser) -> None:
 def build_cli(args: list[str], run: bool = True):
     from lightning.pytorch.cli import LightningCLI
 
+    from vlga import weights
     from vlga.checkpoints import latest_checkpoint
     from vlga.data.sample_datamodule import SampleDataModule
     from vlga.training.checkpointing import AtomicCheckpointIO
     from vlga.training.module import VLGAModule
-    from vlga import weights
     from vlga.weights import CheckpointError
 
     class VLGACLI(LightningCLI):
@@ -179,7 +178,7 @@ def experts_main(argv: list[str]) -> int:
 
 def backbones_main(argv: list[str]) -> int:
     ArgumentParser(prog="vlga backbones",
-                            description="List registered geometry backbones and their origin.").parse_args(argv)
+                   description="List registered geometry backbones and their origin.").parse_args(argv)
     from vlga.backbones import available
 
     return _print_registry(available())
@@ -195,8 +194,8 @@ def _print_registry(entries) -> int:
 
 def export_main(argv: list[str]) -> int:
     p = ArgumentParser(prog="vlga export",
-                                description="Export inference weights (EMA when present, without training-only "
-                                            "parts such as the pointmap decoder) to safetensors.")
+                       description="Export inference weights (EMA when present, without training-only "
+                                   "parts such as the pointmap decoder) to safetensors.")
     p.add_argument("--ckpt", required=True, help="a .ckpt file or a run directory (its newest last.ckpt)")
     p.add_argument("--out", required=True, help="output .safetensors path (not overwritten without --force)")
     p.add_argument("--force", action="store_true", help="replace an existing --out file")
@@ -212,7 +211,7 @@ def export_main(argv: list[str]) -> int:
 
 def visualize_main(argv: list[str]) -> int:
     p = ArgumentParser(prog="vlga visualize",
-                                description="Write PNGs: trajectories on the front camera, BEV, cameras + pointmap.")
+                       description="Write PNGs: trajectories on the front camera, BEV, cameras + pointmap.")
     p.add_argument("--config", action="append", required=True, help="the run's config(s), as given to vlga fit")
     p.add_argument("--ckpt", default=None, help="checkpoint or run directory (default: the run's latest)")
     p.add_argument("--out", required=True, help="output directory")

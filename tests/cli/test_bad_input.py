@@ -19,7 +19,7 @@ import torch
 from vlga.cli import main
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "data"))
-from nuscenes_minimal import MiniDataset  # noqa: E402
+from nuscenes_minimal import MiniDataset
 
 CONFIGS = Path(__file__).parents[2] / "configs"
 TABLES = "v1.0-mini"
@@ -179,7 +179,7 @@ def test_jpeg_missing(mini, capsys):
 
 def test_jpeg_truncated(mini, capsys):
     path = mini.root / "samples/CAM_FRONT/0.jpg"
-    ok, jpeg = cv2.imencode(".jpg", np.random.default_rng(0).integers(0, 255, (80, 100, 3), np.uint8))
+    _, jpeg = cv2.imencode(".jpg", np.random.default_rng(0).integers(0, 255, (80, 100, 3), np.uint8))
     path.write_bytes(jpeg.tobytes()[: len(jpeg) // 2])
     assert "truncated" in prepare(capsys, mini, "CAM_FRONT/0.jpg")
 

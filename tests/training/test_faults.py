@@ -2,6 +2,7 @@
 write that fails midway leaves the previous last.ckpt intact; SIGTERM saves a checkpoint, then exits."""
 
 import errno
+import json
 import os
 import signal
 import subprocess
@@ -68,7 +69,7 @@ def test_failed_checkpoint_write_leaves_the_previous_last_ckpt(workdir, capsys, 
 
 def test_sigterm_saves_a_checkpoint_then_exits(workdir):
     marker = workdir / "paused"
-    pause = '[{"class_path": "pause.PauseBeforeStep", "init_args": {"at": 2, "marker": "%s"}}]' % marker
+    pause = json.dumps([{"class_path": "pause.PauseBeforeStep", "init_args": {"at": 2, "marker": str(marker)}}])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")])}
     proc = subprocess.Popen([sys.executable, "-m", "vlga.cli", *RUN, "--trainer.max_steps", "6",
                              "--checkpoint.every_n_train_steps", "100", "--trainer.callbacks", pause],

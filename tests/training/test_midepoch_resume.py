@@ -3,6 +3,7 @@ continued with `--ckpt_path last` ends bitwise where an uninterrupted run ends: 
 the optimizer and the EMA, the global step and the losses logged after the stop."""
 
 import csv
+import json
 import os
 import shutil
 import signal
@@ -83,7 +84,7 @@ def test_max_steps_then_continue_equals_straight(straight, workdir):
 
 def test_sigkill_after_a_step_checkpoint_then_resume_equals_straight(straight, workdir):
     marker = workdir / "paused"
-    pause = ('[{"class_path": "pause.PauseBeforeStep", "init_args": {"at": %d, "marker": "%s"}}]' % (K, marker))
+    pause = json.dumps([{"class_path": "pause.PauseBeforeStep", "init_args": {"at": K, "marker": str(marker)}}])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")])}
     proc = subprocess.Popen([sys.executable, "-m", "vlga.cli", "fit", *RUN, "--trainer.max_steps", str(2 * K),
                              "--trainer.logger.init_args.save_dir", "killed", "--checkpoint.every_n_train_steps",

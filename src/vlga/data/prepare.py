@@ -15,8 +15,8 @@ from tqdm import tqdm
 from vlga.atomic import atomic_write_bytes
 from vlga.cli_args import ArgumentParser
 from vlga.data.errors import DataError
-from vlga.data.nuscenes_source import nuscenes_builder
 from vlga.data.images import read_image
+from vlga.data.nuscenes_source import nuscenes_builder
 from vlga.data.sample import PreparedSample, SampleBuilder, SampleConfig
 from vlga.data.store import decode_sample, file_sha256, write_sample
 from vlga.data.tables import NuScenesTables

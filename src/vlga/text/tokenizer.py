@@ -27,7 +27,7 @@ def load_tokenizer(path: str | Path, key: str = "understanding.tokenizer") -> To
                                 f"Hugging Face snapshot, or name one with understanding.tokenizer)")
     try:
         return Tokenizer.from_file(str(path))
-    except Exception as exc:  # the Rust parser raises a bare Exception for any malformed file
+    except Exception as exc:  # noqa: BLE001 - the Rust parser raises a bare Exception for any malformed file
         raise ValueError(f"{path}: not a readable tokenizer.json ({str(exc).splitlines()[0]})") from None
 
 
