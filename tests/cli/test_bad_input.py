@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import cv2
+import lightning.pytorch  # noqa: F401 - its log handlers made now, on the session's stderr, not a test's
 import numpy as np
 import pytest
 import torch
@@ -37,13 +38,19 @@ def snapshot(*roots: Path) -> dict[str, str]:
 def fails(capsys, argv: list[str], named: str, *inputs: Path) -> str:
     """Run ``vlga argv``: exit 2, one error line (the last line on stderr) naming ``named``, inputs unchanged."""
     before = snapshot(*inputs)
-    # Lightning's log handler holds the stderr of the first test that imported it: point it at this one's.
-    for name in ("lightning.pytorch", "lightning.fabric"):
-        for handler in logging.getLogger(name).handlers:
-            if isinstance(handler, logging.StreamHandler):
-                handler.stream = sys.stderr  # not setStream: that flushes the closed one
+    # Lightning's log handlers write to the stderr they were made with: point them at this test's for the
+    # call, and back afterwards (this stream is closed when the test ends).
+    handlers = [h for name in ("lightning.pytorch", "lightning.fabric") for h in logging.getLogger(name).handlers
+                if type(h) is logging.StreamHandler]
+    streams = [h.stream for h in handlers]
     capsys.readouterr()
-    code = main(argv)
+    try:
+        for handler in handlers:
+            handler.stream = sys.stderr  # not setStream: it would flush the old one
+        code = main(argv)
+    finally:
+        for handler, stream in zip(handlers, streams):
+            handler.stream = stream
     err = capsys.readouterr().err
     errors = [line for line in err.splitlines() if line.startswith("error:")]
     assert code == 2, err[-3000:]
