@@ -4,6 +4,7 @@ file or key, no traceback, and every input file left byte for byte as it was."""
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import logging
 import math
@@ -19,8 +20,18 @@ import torch
 
 from vlga.cli import main
 
-sys.path.insert(0, str(Path(__file__).parents[1] / "data"))
-from nuscenes_minimal import MiniDataset
+
+def _mini_dataset_class():
+    """tests/data's hand-built nuScenes writer, loaded by path: putting tests/data on sys.path would shadow
+    the other test directories' conftest modules."""
+    path = Path(__file__).parents[1] / "data" / "nuscenes_minimal.py"
+    spec = importlib.util.spec_from_file_location("nuscenes_minimal", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.MiniDataset
+
+
+MiniDataset = _mini_dataset_class()
 
 CONFIGS = Path(__file__).parents[2] / "configs"
 TABLES = "v1.0-mini"
