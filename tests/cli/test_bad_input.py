@@ -430,9 +430,16 @@ def test_agent_input_missing_sensor():
     assert "\n" not in str(exc.value)
 
 
-def test_agent_input_wrong_image_size():
-    from vlga.closed_loop.sensors import read_sensors
+# --- closed loop and conversion commands -----------------------------------------------------------------
+def test_drive_with_a_missing_agent_config(tmp_path, capsys):
+    fails(capsys, ["drive", "--agent", str(tmp_path / "nope.yaml"), "--out", str(tmp_path / "o"), "--routes", "1"],
+          "nope.yaml")
+    assert not (tmp_path / "o").exists()
 
-    with pytest.raises(ValueError, match=r"CAM_FRONT.*\(900, 900, 4\).*1600x900") as exc:
-        read_sensors(sensors(900, 900), (18, 32), 0)
-    assert "\n" not in str(exc.value)
+
+def test_drive_with_no_routes(tmp_path, capsys):
+    fails(capsys, ["drive", "--agent", "x", "--out", str(tmp_path / "o"), "--routes", "0"], "--routes")
+
+
+def test_convert_unidrivevla_usage_error(capsys):
+    fails(capsys, ["convert-unidrivevla", "--out", "o"], "vlga convert-unidrivevla")

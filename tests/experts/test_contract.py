@@ -6,10 +6,10 @@ import dataclasses
 
 import pytest
 import torch
-from safetensors.torch import save_file
-
 from plugin_fixture import activate, registered
+from safetensors.torch import save_file
 from toy import toy
+
 from vlga import experts, weights
 from vlga.experts import Expert, ExpertConfig
 from vlga.mot import MoT, MoTConfig
@@ -31,10 +31,10 @@ def build_alone(name, seed=0):
     return cls(cfg)
 
 
-def run_alone(expert, batch, seed=7):
+def run_alone(expert, batch, upstream, seed=7):
     """embed -> MoT of this expert alone -> read; the expert's own randomness (flow time, noise) seeded."""
     torch.manual_seed(seed)
-    stream = expert.embed(batch, {})
+    stream = expert.embed(batch, upstream)
     hidden = MoT({"x": expert}).forward({"x": stream}).hidden["x"]
     return stream, expert.read(hidden, stream, batch)
 
@@ -59,10 +59,11 @@ def test_forwards_alone_and_is_unaffected_by_a_later_expert(name):
     mot = MoT({name: expert, "observer": observer}, MoTConfig())
     g = torch.Generator().manual_seed(0)
     batch = expert.example_batch(2, g)
+    upstream = expert.example_upstream(2, g)
     batch["zz_observer"] = torch.randn(2, 3, 8, generator=g)
     expert.eval()
     with torch.no_grad():
-        stream = expert.embed(batch, {})
+        stream = expert.embed(batch, upstream)
         b, n, d = stream.tokens.shape
         assert (b, d) == (2, cfg.hidden_size) and stream.valid.shape == (b, n)
         out = mot({name: stream, "observer": observer.embed(batch, {})}).hidden
@@ -78,10 +79,12 @@ def test_forwards_alone_and_is_unaffected_by_a_later_expert(name):
 def test_gradient_checkpointing_changes_nothing(name):
     expert = build_alone(name)
     mot = MoT({name: expert}, MoTConfig())
-    batch = expert.example_batch(2, torch.Generator().manual_seed(1))
+    g = torch.Generator().manual_seed(1)
+    batch = expert.example_batch(2, g)
+    upstream = expert.example_upstream(2, g)
     expert.eval()
     with torch.no_grad():
-        stream = expert.embed(batch, {})
+        stream = expert.embed(batch, upstream)
     trainable = [p for n, p in expert.named_parameters() if n.startswith("layers.")]
     plain = mot({name: stream}).hidden[name][stream.valid].square().mean()
     grads = torch.autograd.grad(plain, trainable, allow_unused=True)
@@ -96,8 +99,9 @@ def test_gradient_checkpointing_changes_nothing(name):
 
 def test_losses_are_declared_finite_scalars_and_every_trainable_parameter_gets_a_gradient(name):
     expert = build_alone(name).train()
-    batch = expert.example_batch(2, torch.Generator().manual_seed(2))
-    stream, outputs = run_alone(expert, batch)
+    g = torch.Generator().manual_seed(2)
+    batch, upstream = expert.example_batch(2, g), expert.example_upstream(2, g)
+    stream, outputs = run_alone(expert, batch, upstream)
     losses = expert.loss(outputs, stream, batch)
     assert set(losses) <= set(expert.loss_names), f"{name}: undeclared losses {set(losses) - set(expert.loss_names)}"
     for key, value in losses.items():
@@ -111,18 +115,19 @@ def test_losses_are_declared_finite_scalars_and_every_trainable_parameter_gets_a
 
 def test_generate_where_implemented_gives_finite_outputs(name):
     expert = build_alone(name).eval()
-    batch = expert.example_batch(2, torch.Generator().manual_seed(3))
+    g = torch.Generator().manual_seed(3)
+    batch, upstream = expert.example_batch(2, g), expert.example_upstream(2, g)
     mot = MoT({name: expert}, MoTConfig())
     steps = []
 
     def step(overrides):
         steps.append(sorted(overrides))
         merged = {**batch, **overrides}
-        stream = expert.embed(merged, {})
+        stream = expert.embed(merged, upstream)
         return expert.read(mot({name: stream}).hidden[name], stream, merged)
 
     with torch.no_grad():
-        generated = expert.generate(step, batch, {})
+        generated = expert.generate(step, batch, upstream)
     if generated is None:
         assert not steps, f"{name}: generate() ran steps but returned None"
         return
@@ -135,9 +140,10 @@ def test_state_dict_round_trips_through_the_strict_loader(name, tmp_path):
     path = tmp_path / f"{name}.safetensors"
     save_file({k: v.contiguous() for k, v in source.state_dict().items()}, str(path))
     weights.load(fresh, weights.read_file(path), str(path))
-    batch = source.example_batch(2, torch.Generator().manual_seed(4))
+    g = torch.Generator().manual_seed(4)
+    batch, upstream = source.example_batch(2, g), source.example_upstream(2, g)
     with torch.no_grad():
-        expected, got = run_alone(source, batch)[1], run_alone(fresh, batch)[1]
+        expected, got = run_alone(source, batch, upstream)[1], run_alone(fresh, batch, upstream)[1]
     assert expected.keys() == got.keys()
     for key in expected:
         torch.testing.assert_close(got[key], expected[key], rtol=0, atol=0, msg=f"{name}: {key}")

@@ -14,7 +14,8 @@ class Stream:
 
     tokens (B, N, D); valid (B, N) bool, False on padding; position_ids (3, B, N) when the expert owns its
     positions (M-RoPE), else None and the assembler continues 1-D ids after the preceding streams; segment
-    (B, N) block ids for block_causal; extras: expert-private state carried from embed to read/loss.
+    (B, N) block ids for block_causal; extras: expert-private state carried from embed to read/loss; shared:
+    features this expert's embed offers the embeds of later experts (e.g. U's vision levels for P's front end).
     """
 
     tokens: Tensor
@@ -22,3 +23,4 @@ class Stream:
     position_ids: Tensor | None = None
     segment: Tensor | None = None
     extras: dict[str, Any] = field(default_factory=dict)
+    shared: dict[str, Tensor] = field(default_factory=dict)

@@ -101,7 +101,7 @@ def _module_key(key: str) -> str | None:
     return None
 
 
-def _checkpoint_key(name: str) -> str:
+def checkpoint_key(name: str) -> str:
     """Inverse of :func:`_module_key`; the decoder's empty prefix is tried last."""
     old, new = next(p for p in sorted(_PREFIXES, key=lambda p: -len(p[1])) if name.startswith(p[1]))
     return old + name[len(new):]
@@ -116,7 +116,7 @@ def load_weights(module: nn.Module, directory: str | Path, strict: bool = True,
     (no tensor read), with keys named as in the checkpoint; ``strict=False`` tolerates unexpected (and
     missing) tensors; checkpoint keys in ``ignore`` are skipped.
     """
-    expected = {_checkpoint_key(name): TensorInfo.of(p) for name, p in module.named_parameters()}
+    expected = {checkpoint_key(name): TensorInfo.of(p) for name, p in module.named_parameters()}
     files = shard_files(directory)
     found: dict[str, TensorInfo] = {}
     source: dict[str, Path] = {}

@@ -1,0 +1,1 @@
+"""Converters from other projects' released checkpoints to the weights files vlga's experts load."""
