@@ -15,7 +15,6 @@ sibling and renamed, never over an existing directory:
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import shutil
@@ -44,6 +43,7 @@ from vlga.backbones.unidrivevla.checkpoint import (
     read_layout,
     understanding_source,
 )
+from vlga.cli_args import ArgumentParser
 from vlga.experts import registry
 from vlga.experts.unidrivevla_action import UniDriveVLAActionConfig
 from vlga.policy import ExpertSpec, load_policy_config
@@ -275,7 +275,7 @@ def _action_config(model_config: str | Path) -> dict:
 
 
 def main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="vlga convert-unidrivevla", description=__doc__.splitlines()[0])
+    p = ArgumentParser(prog="vlga convert-unidrivevla", description=__doc__.splitlines()[0])
     p.add_argument("checkpoint", help="UniDriveVLA checkpoint (e.g. mp_rank_00_model_states.pt)")
     p.add_argument("--out", required=True, help="output directory (must not exist)")
     p.add_argument("--qwen", required=True,

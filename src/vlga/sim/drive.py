@@ -12,7 +12,6 @@ Writes ``OUT/results.json`` (the leaderboard's schema, rewritten after every rou
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
@@ -25,6 +24,7 @@ from typing import Any
 import torch
 from tqdm import tqdm
 
+from vlga.cli_args import ArgumentParser
 from vlga.closed_loop.agent import VLGAAgent
 from vlga.closed_loop.baselines import ConstantVelocityAgent
 from vlga.data.synth.writer import SynthConfig
@@ -174,8 +174,8 @@ def summary(data: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="vlga drive", description="Drive an agent through the embedded routes as the "
-                                "CARLA leaderboard calls it, and score it like Bench2Drive.")
+    p = ArgumentParser(prog="vlga drive", description="Drive an agent through the embedded routes as the "
+                       "CARLA leaderboard calls it, and score it like Bench2Drive.")
     p.add_argument("--agent", required=True, help=f"{' | '.join(BUILTIN_AGENTS)} | AGENT_CONFIG.yaml (VLGAAgent)")
     p.add_argument("--routes", type=int, default=20, help="number of routes (route i is scene synth-i)")
     p.add_argument("--seed", type=int, default=0, help="scene seed, as `vlga synth --seed`")
@@ -188,12 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.routes < 1 or args.max_ticks < 1:
         raise ValueError(f"--routes and --max-ticks must be at least 1, got {args.routes} and {args.max_ticks}")
-    try:
-        data = drive(args.agent, args.routes, args.seed, args.keyframes, args.out, args.video,
-                     max_ticks=args.max_ticks)
-    except FileExistsError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    data = drive(args.agent, args.routes, args.seed, args.keyframes, args.out, args.video, max_ticks=args.max_ticks)
     print(summary(data))
     print(f"wrote {args.out / 'results.json'}; score it with: vlga b2d-score {args.out / 'results.json'} "
           f"--total-routes {args.routes} --metric-dir {args.out}")

@@ -11,6 +11,7 @@ from typing import Any
 import lightning.pytorch as pl
 import torch
 
+from vlga import weights
 from vlga.atomic import atomic_write_bytes
 from vlga.checkpoints import CheckpointError, external_prefixes, load_weights
 from vlga.config import from_dict
@@ -18,6 +19,7 @@ from vlga.policy import PolicyConfig, VLGAPolicy
 from vlga.training.callbacks import EMA
 from vlga.training.optim import OptimizerConfig, build_optimizer
 from vlga.training.stage import Stage
+from vlga.weights import TensorInfo
 
 EGO_SOURCES = ("gt", "predicted")
 
@@ -66,6 +68,7 @@ class VLGAModule(pl.LightningModule):
         self._metrics = None
         self._predictions: list[dict[str, Any]] = []
         self.init_from, self.init_strict = init_from, init_strict
+        self._base_seed = torch.initial_seed()
 
     def configure_callbacks(self) -> list[pl.Callback]:
         """The callbacks every stage shares; one instance per module, so fit, test and resume share its state."""
@@ -85,8 +88,15 @@ class VLGAModule(pl.LightningModule):
             planner.set_action_stats(stats["mean"], stats["std"])
 
     # --- training -----------------------------------------------------------------------------------
+    def on_fit_start(self) -> None:
+        self._base_seed = torch.initial_seed()  # what seed_everything set, before any step reseeds
+
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> torch.Tensor:
+        # A step's randomness (flow-matching noise and times) is a function of (seed, step) alone, so a run
+        # resumed from any step-level checkpoint draws what the uninterrupted run drew.
+        torch.manual_seed(self._base_seed + self.global_step)
         total, parts = self.policy.losses(batch, self.stage.active)
+        _check_finite(total, parts, self.global_step)
         bs = batch["images"].shape[0]
         self.log("train/loss", total, prog_bar=True, batch_size=bs)
         for k, v in parts.items():
@@ -101,7 +111,12 @@ class VLGAModule(pl.LightningModule):
             self.log(f"val/{k}", v, batch_size=bs, sync_dist=True)
 
     def configure_optimizers(self):
-        total = self.trainer.estimated_stepping_batches if self._trainer is not None else 1
+        total = 1
+        if self._trainer is not None:
+            total = self.trainer.estimated_stepping_batches
+            # Counting the batches built the train loader before a resumed run's loops are restored, and the
+            # fit loop would then never give it the checkpoint's position in the epoch: have it built again.
+            self.trainer.fit_loop._combined_loader = None
         return build_optimizer(self, self.optimizer_config, int(total))
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
@@ -121,10 +136,14 @@ class VLGAModule(pl.LightningModule):
             if current.get(prefix) != source:
                 raise CheckpointError(f"checkpoint left '{prefix}' to be loaded from {source}, but this model's "
                                       f"config loads it from {current.get(prefix)}; use the run's own config")
+        own = self.state_dict()
         if recorded:  # those tensors were loaded from their files when the experts were built
-            own = self.state_dict()
             prefixes = tuple(recorded)
             checkpoint["state_dict"].update({k: v for k, v in own.items() if k.startswith(prefixes)})
+        # Names, shapes and dtype kinds checked as every weights file is, before Lightning copies anything.
+        where = str(self.trainer.ckpt_path) if self._trainer is not None and self.trainer.ckpt_path else "checkpoint"
+        weights.check({k: TensorInfo.of(v) for k, v in checkpoint["state_dict"].items()},
+                      {k: TensorInfo.of(v) for k, v in own.items()}, where)
 
     # --- evaluation -----------------------------------------------------------------------------------
     def _planning_metrics(self):
@@ -190,6 +209,20 @@ class VLGAModule(pl.LightningModule):
         path = Path(self.report_dir or self._report_directory()) / f"predictions_rank{self.global_rank}.json"
         atomic_write_bytes(path, json.dumps(rows, indent=1).encode())
         print(f"predictions for {len(rows)} samples written to {path}")
+
+
+class NonFiniteLossError(ValueError):
+    """A training loss became NaN or inf; raised before the optimizer step, so no checkpoint holds it."""
+
+
+def _check_finite(total: torch.Tensor, parts: dict[str, torch.Tensor], step: int) -> None:
+    if bool(torch.isfinite(total)):
+        return
+    bad = [k for k, v in parts.items() if not bool(torch.isfinite(v).all())]
+    term, value = (bad[0], parts[bad[0]]) if bad else ("total", total)
+    raise NonFiniteLossError(f"step {step}: loss term '{term}' is {float(value)}; training stopped before "
+                             f"the update and the last good last.ckpt is kept (continue with --ckpt_path last "
+                             f"after lowering model.optimizer.lr or fixing the data)")
 
 
 def _plain(obj: Any) -> Any:
