@@ -17,11 +17,12 @@ from vlga.policy import VLGAPolicy, load_policy_config
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def demo_batch(batch_size: int) -> dict:
+def demo_batch(batch_size: int, policy: VLGAPolicy) -> dict:
     """One training batch of the embedded synthetic dataset, as the trainer would see it."""
     from vlga.data.datamodule import NuScenesDataModule
 
     dm = NuScenesDataModule(batch_size=batch_size)
+    dm.processor = policy.processor()
     dm.prepare_data()
     dm.setup("fit")
     return dm.on_after_batch_transfer(next(iter(dm.train_dataloader())), 0)
@@ -45,7 +46,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.manual_seed(0)
     policy = VLGAPolicy(load_policy_config(args.config)).eval()
-    batch = demo_batch(args.batch_size)
+    batch = demo_batch(args.batch_size, policy)
     geometry, planner = "geometry", policy.config.planner
     steps = policy.experts[planner].config.num_sample_steps
 

@@ -14,6 +14,7 @@ TINY = str(Path(__file__).parents[1] / "configs/model/tiny.yaml")
 @pytest.fixture(scope="module")
 def demo_batch():
     dm = NuScenesDataModule(batch_size=2)
+    dm.processor = VLGAPolicy(load_policy_config(TINY)).processor()
     dm.prepare_data()
     dm.setup("fit")
     return dm.on_after_batch_transfer(next(iter(dm.val_dataloader())), 0)

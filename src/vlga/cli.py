@@ -171,6 +171,7 @@ def visualize_main(argv: list[str]) -> int:
     # The same weights `vlga test` and `vlga export` use: EMA, frozen parts reloaded from their own files.
     load_weights(policy, args.ckpt or run_dir(cli.trainer))
     policy.eval()
+    dm.processor = policy.processor()
     dm.setup("validate")
     out = Path(args.out)
     written = 0

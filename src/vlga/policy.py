@@ -8,7 +8,8 @@ autograd graph. Planning runs every expert but the planner once, then only the p
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -42,6 +43,23 @@ class PolicyConfig:
     experts: dict[str, ExpertSpec] = field(default_factory=dict)
     mot: MoTConfig = field(default_factory=MoTConfig)
     planner: str = "action"
+
+
+@dataclass(frozen=True)
+class BatchProcessor:
+    """The experts' data-side steps in policy order (e.g. U's prompt tokens): batch dict -> batch dict.
+
+    Plain and picklable, so DataLoader workers run it; the DataModule, the closed-loop planner and tests
+    build every model batch through it, and the forward itself reads only fixed-shape tensors.
+    """
+
+    steps: tuple[Callable[[dict], dict], ...] = ()
+
+    def __call__(self, batch: Mapping[str, Any]) -> dict[str, Any]:
+        batch = dict(batch)
+        for step in self.steps:
+            batch = step(batch)
+        return batch
 
 
 @dataclass
@@ -85,6 +103,10 @@ class VLGAPolicy(nn.Module):
     @property
     def experts(self) -> Mapping[str, Expert]:
         return self.mot.experts
+
+    def processor(self) -> BatchProcessor:
+        """What turns a raw batch (docs/batch_format.md) into this policy's input."""
+        return BatchProcessor(tuple(e.processor for e in self.experts.values() if e.processor is not None))
 
     # --- phases ---------------------------------------------------------------------------------------
     def _phases(self, names: list[str]) -> tuple[list[str], list[str]]:
@@ -178,6 +200,22 @@ class VLGAPolicy(nn.Module):
         if generated is None:
             raise ValueError(f"planner '{name}' does not implement generate()")
         return {**{f"{n}.{k}": v for n, o in result.outputs.items() for k, v in o.items()}, **generated}
+
+
+def without_weights(config: PolicyConfig) -> PolicyConfig:
+    """The same architecture with every weights file (``checkpoint``, ``weights``, at any depth of an
+    expert's block) set to null: random init, for shape-only builds (FakeTensorMode, the meta device)."""
+
+    def strip(block: Any) -> Any:
+        if isinstance(block, Mapping):
+            return {k: None if k in ("checkpoint", "weights") else strip(v) for k, v in block.items()}
+        return block
+
+    experts = {}
+    for name, spec in config.experts.items():
+        spec = spec if isinstance(spec, ExpertSpec) else ExpertSpec(**spec)
+        experts[name] = ExpertSpec(spec.type, strip(spec.config))
+    return dataclasses.replace(config, experts=experts)
 
 
 def load_policy_config(path: str | Path) -> PolicyConfig:

@@ -130,3 +130,25 @@ def test_worker_loader_with_persistent_workers(tiny_synth, tmp_path):
     assert len(tokens) == 10 and tokens[:5] == tokens[5:]
     # The worker built the samples on the fly and cached them for the next epoch and run.
     assert len(list(tmp_path.rglob("*.safetensors"))) == 5
+
+
+def test_processor_adds_prompt_tokens_inside_workers(tiny_synth, tmp_path):
+    from vlga.text.processor import PromptProcessor
+    from vlga.text.prompt import VIEW_TOKENS
+    from vlga.text.tokenizer import demo_tokenizer
+
+    processor = PromptProcessor(demo_tokenizer(), VIEW_TOKENS, factor=16)
+    def module(**kwargs):
+        return NuScenesDataModule(root=str(tiny_synth), version="v1.0-mini", image_size=(32, 48), num_sweeps=0,
+                                  cache_dir=str(tmp_path), batch_size=3, **kwargs)
+
+    dm = module(num_workers=1)
+    dm.processor = processor
+    dm.setup("validate")
+    batch = next(iter(dm.val_dataloader()))
+    plain = module()
+    plain.setup("validate")
+    expected = processor(next(iter(plain.val_dataloader())))
+    for key in ("input_ids", "attention_mask", "visual_mask", "position_ids"):
+        assert torch.equal(batch[key], expected[key]), key
+    assert batch["visual_mask"].sum(1).tolist() == [6 * 2 * 3] * 3

@@ -30,6 +30,7 @@ def test_registered_and_buildable_from_yaml():
 def test_stream_is_right_padded_with_image_tokens_per_view(expert):
     batch = batch_for(expert)
     batch["ego_past_traj"][0] = torch.tensor([[0.5 * i - 3.0, 2.5 * i - 9.75] for i in range(4)])
+    batch = expert.processor(batch)
     with torch.no_grad():
         s = expert.embed(batch, {})
     b, n, d = s.tokens.shape

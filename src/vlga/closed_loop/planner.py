@@ -33,6 +33,7 @@ class CheckpointPlanner:
 
     def __init__(self, policy: VLGAPolicy):
         self.policy = policy.eval()
+        self.processor = policy.processor()
 
     @torch.no_grad()
     def plan(self, batch: dict[str, Tensor], ego_status_source: str) -> Tensor:
@@ -44,7 +45,7 @@ class CheckpointPlanner:
         if images.dtype == torch.uint8:
             batch = {**batch, "images": images.float().div(255.0)}
         source = AGENT_EGO_SOURCES[ego_status_source]
-        return self.policy.plan(batch, ego_status_source=source)["trajectory"].float()
+        return self.policy.plan(self.processor(batch), ego_status_source=source)["trajectory"].float()
 
 
 def load_planner(config_path: str | None, checkpoint: str) -> CheckpointPlanner:

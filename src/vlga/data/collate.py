@@ -7,8 +7,10 @@ from dataclasses import dataclass
 
 import torch
 
-#: A per-sample step before collation (e.g. a processor adding prompt token ids): item dict -> item dict.
+#: A per-sample step before collation: item dict -> item dict.
 SampleTransform = Callable[[dict], dict]
+#: A step on the collated batch (the policy's processor, e.g. prompt token ids): batch dict -> batch dict.
+BatchTransform = Callable[[dict], dict]
 
 #: field -> (axis holding M, padding value).
 _PADDED = {
@@ -47,14 +49,17 @@ def collate_samples(samples: list[dict]) -> dict:
 
 @dataclass(frozen=True)
 class Collate:
-    """The loaders' ``collate_fn``: ``transforms`` on each item in order, then `collate_samples`.
+    """The loaders' ``collate_fn``: ``transforms`` on each item in order, `collate_samples`, then
+    ``processor`` on the batch (the policy's prompt tokens).
 
     A plain object rather than a closure so that worker processes can unpickle it.
     """
 
     transforms: Sequence[SampleTransform] = ()
+    processor: BatchTransform | None = None
 
     def __call__(self, samples: list[dict]) -> dict:
         for transform in self.transforms:
             samples = [transform(s) for s in samples]
-        return collate_samples(samples)
+        batch = collate_samples(samples)
+        return self.processor(batch) if self.processor is not None else batch

@@ -9,7 +9,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from vlga.data.action_stats import action_stats
-from vlga.data.collate import Collate, SampleTransform
+from vlga.data.collate import BatchTransform, Collate, SampleTransform
 from vlga.data.sample_dataset import SampleDataset
 from vlga.data.sampler import EpochShuffleSampler
 from vlga.data.source import SampleSource
@@ -20,7 +20,7 @@ class SampleDataModule(L.LightningDataModule, ABC):
 
     Subclasses build a split's dataset and name the train split's samples for the action statistics.
     ``transforms`` (set before the loaders are built) run on every item in the loader workers before
-    collation, in order.
+    collation, in order; ``processor`` (the policy's, set by VLGAModule.setup) on each collated batch there.
     ``shuffle_seed``: training order is a function of (seed, epoch) only, so resumed runs match.
     """
 
@@ -41,6 +41,7 @@ class SampleDataModule(L.LightningDataModule, ABC):
         self.train_split, self.val_split = train_split, val_split
         self.shuffle_seed = shuffle_seed
         self.transforms: list[SampleTransform] = []
+        self.processor: BatchTransform | None = None
         self.datasets: dict[str, SampleDataset] = {}
 
     @abstractmethod
@@ -70,7 +71,7 @@ class SampleDataModule(L.LightningDataModule, ABC):
             num_workers=self.num_workers,
             persistent_workers=self.persistent_workers,
             pin_memory=self.pin_memory,
-            collate_fn=Collate(tuple(self.transforms)),
+            collate_fn=Collate(tuple(self.transforms), self.processor),
             drop_last=shuffle,
         )
 

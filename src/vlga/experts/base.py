@@ -62,6 +62,9 @@ class Expert(nn.Module, ABC):
     training_only_parts: ClassVar[tuple[str, ...]] = ()
     loss_names: ClassVar[tuple[str, ...]] = ()
     presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
+    #: A data-side step ``embed`` relies on (batch dict -> batch dict, picklable), e.g. tokenizing the prompt:
+    #: work that reads tensor values, so it runs where batches are built, never inside the forward.
+    processor: Callable[[dict], dict] | None = None
 
     def __init__(self, config: ExpertConfig):
         super().__init__()

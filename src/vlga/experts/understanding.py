@@ -27,8 +27,8 @@ from vlga.config import from_dict
 from vlga.conventions.rig import CAMERAS
 from vlga.experts.base import Expert, ExpertConfig, Stream
 from vlga.mot.protocol import RotarySpec
-from vlga.text.prompt import VIEW_ORDER, VIEW_TOKENS, DrivingPrompt
-from vlga.text.rope_index import mrope_positions
+from vlga.text.processor import PROMPT_KEYS, PromptProcessor
+from vlga.text.prompt import VIEW_ORDER, VIEW_TOKENS
 from vlga.text.tokenizer import demo_tokenizer, load_tokenizer
 
 
@@ -82,8 +82,9 @@ class UnderstandingExpert(Expert):
                             else nn.Linear(config.hidden_size, config.vocab_size, bias=False))
             self.visual = Qwen3VLVisionTower(config.vision)
         self.tokenizer = self._tokenizer(config)
-        self.prompt = DrivingPrompt(self.tokenizer, config.view_tokens)
-        top = max(self.tokenizer.get_vocab_size(with_added_tokens=True), max(self.prompt.view_ids) + 1)
+        self.processor = PromptProcessor(self.tokenizer, config.view_tokens, config.vision.factor)
+        top = max(self.tokenizer.get_vocab_size(with_added_tokens=True),
+                  max(self.processor.prompt.view_ids) + 1)
         if top > config.vocab_size:
             raise ValueError(f"understanding: the tokenizer has ids up to {top - 1}, beyond vocab_size "
                              f"{config.vocab_size}")
@@ -115,7 +116,8 @@ class UnderstandingExpert(Expert):
 
     # --- inputs and outputs -------------------------------------------------------------------------
     def embed(self, batch: Mapping[str, Any], upstream: Mapping[str, Mapping[str, Tensor]]) -> Stream:
-        """images (B, V, 3, H, W) in [0, 1], command (B,), ego_past_traj (B, 4, 2) -> Stream of N tokens.
+        """images (B, V, 3, H, W) in [0, 1] and the processor's input_ids / attention_mask / visual_mask
+        (B, N), position_ids (B, 3, N) -> Stream of N tokens.
 
         extras: input_ids (B, N), visual_mask (B, N), deepstack [(B, N, D)] (zero off the image tokens).
         """
@@ -123,36 +125,23 @@ class UnderstandingExpert(Expert):
         if images.ndim != 5 or images.shape[1] != self.config.num_views:
             raise ValueError(f"understanding: images must be (B, {self.config.num_views}, 3, H, W), got "
                              f"{tuple(images.shape)}")
-        b, device = images.shape[0], images.device
+        missing = [k for k in PROMPT_KEYS if k not in batch]
+        if missing:
+            raise KeyError(f"understanding: the batch has no '{missing[0]}'; build batches through the "
+                           "policy's processor (VLGAPolicy.processor(), which the DataModule and agent run)")
+        b = images.shape[0]
         ordered = images[:, list(self.config.view_order)]
         patches, grid = patchify(ordered, self.config.vision)
         vision, deepstack = self.visual(patches, grid)
-        per_view = vision.shape[1]
-        merge = self.config.vision.spatial_merge_size
-        merged_grid = (grid[0] // merge, grid[1] // merge)
-
-        commands = batch["command"].tolist()
-        pasts = batch["ego_past_traj"].tolist()
-        prompts = [self.prompt(per_view, int(c), p) for c, p in zip(commands, pasts, strict=True)]
-        length = max(len(p.ids) for p in prompts)
-        ids = torch.full((b, length), self.prompt.pad_id, dtype=torch.long)
-        visual = torch.zeros(b, length, dtype=torch.bool)
-        valid = torch.zeros(b, length, dtype=torch.bool)
-        positions = torch.zeros(3, b, length, dtype=torch.long)
-        for i, p in enumerate(prompts):
-            n = len(p.ids)
-            ids[i, :n] = torch.tensor(p.ids)
-            visual[i, :n] = torch.tensor(p.is_image)
-            valid[i, :n] = True
-            positions[:, i, :n] = mrope_positions(p.is_image, merged_grid)
-        ids, visual, valid, positions = (t.to(device) for t in (ids, visual, valid, positions))
+        ids, visual = batch["input_ids"], batch["visual_mask"]
+        positions = rearrange(batch["position_ids"], "b three n -> three b n")
 
         tokens = self.embed_tokens(ids)
         mask = visual.unsqueeze(-1)
         tokens = tokens.masked_scatter(mask, self._per_sample(vision, b).to(tokens.dtype))
         stacked = [torch.zeros_like(tokens).masked_scatter(mask, self._per_sample(f, b).to(tokens.dtype))
                    for f in deepstack]
-        return Stream(tokens, valid, positions,
+        return Stream(tokens, batch["attention_mask"], positions,
                       extras={"input_ids": ids, "visual_mask": visual, "deepstack": stacked})
 
     @staticmethod
@@ -176,11 +165,11 @@ class UnderstandingExpert(Expert):
     def example_batch(self, batch_size: int, generator: torch.Generator) -> dict[str, Any]:
         factor = self.config.vision.factor
         shape = (batch_size, self.config.num_views, self.config.vision.in_channels, 2 * factor, 3 * factor)
-        return {
+        return self.processor({
             "images": torch.rand(shape, generator=generator),
             "command": torch.randint(0, 3, (batch_size,), generator=generator),
             "ego_past_traj": torch.randn(batch_size, 4, 2, generator=generator) * 5.0,
-        }
+        })
 
 
 def load_qwen3_vl(checkpoint_dir: str | Path, **overrides: Any) -> UnderstandingExpert:

@@ -78,6 +78,8 @@ class VLGAModule(pl.LightningModule):
         if stage == "fit" and self.init_from and not resuming:
             load_weights(self.policy, self.init_from, strict=self.init_strict)
         dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
+        if dm is not None and hasattr(dm, "processor"):  # batches leave the loaders as model input
+            dm.processor = self.policy.processor()
         name = self.policy.config.planner
         planner = self.policy.experts[name] if name in self.policy.experts else None
         if dm is not None and hasattr(dm, "action_stats") and hasattr(planner, "set_action_stats"):

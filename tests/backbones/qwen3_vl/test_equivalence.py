@@ -19,6 +19,7 @@ def run_both(reference, batch_size=2):
     batch["command"] = torch.arange(batch_size) % 3
     # The demo tokenizer was trained on this trajectory's text: a shorter prompt, so padding is exercised.
     batch["ego_past_traj"][0] = torch.tensor([[0.5 * i - 3.0, 2.5 * i - 9.75] for i in range(4)])
+    batch = expert.processor(batch)
     ours, theirs = {}, {}
 
     post_layer = expert.post_layer
