@@ -14,6 +14,23 @@ from vlga.nn.pixel_shuffle import shuffle_grid
 OUT_CHANNELS = 4  # x, y, z in metres and the confidence logit
 
 
+class EncoderStack(nn.Module):
+    """Transformer layers applied in turn, with nn.TransformerEncoder's state-dict keys (``layers.N.*``).
+
+    Each layer is built on its own rather than deep-copied from one as nn.TransformerEncoder does: copying
+    a fake tensor breaks shape-only builds (FakeTensorMode), and each layer gets its own initial weights.
+    """
+
+    def __init__(self, layers: list[nn.Module]):
+        super().__init__()
+        self.layers = nn.ModuleList(layers)
+
+    def forward(self, x: Tensor) -> Tensor:
+        for layer in self.layers:
+            x = layer(x)
+        return x
+
+
 @dataclass
 class PointmapDecoderConfig:
     """Paper App. A: 5 layers, 8 heads, FFN ×4, no dropout, 2-layer head of width 256."""
@@ -54,16 +71,10 @@ class PointmapDecoder(nn.Module):
         super().__init__()
         self.upsample = upsample
         self.xyz_scale_m = config.xyz_scale_m
-        layer = nn.TransformerEncoderLayer(
-            hidden_size,
-            config.num_heads,
-            config.ffn_ratio * hidden_size,
-            dropout=0.0,
-            activation="gelu",
-            batch_first=True,
-            norm_first=True,
-        )
-        self.blocks = nn.TransformerEncoder(layer, config.num_layers, enable_nested_tensor=False)
+        self.blocks = EncoderStack([
+            nn.TransformerEncoderLayer(hidden_size, config.num_heads, config.ffn_ratio * hidden_size, dropout=0.0,
+                                       activation="gelu", batch_first=True, norm_first=True)
+            for _ in range(config.num_layers)])
         self.norm = nn.LayerNorm(hidden_size)
         self.head = nn.Sequential(
             nn.Linear(hidden_size, config.head_hidden_size),

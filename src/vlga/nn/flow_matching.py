@@ -10,7 +10,9 @@ from torch import Tensor
 
 def sample_time(batch_size: int, alpha: float, beta: float, t_min: float, device: torch.device) -> Tensor:
     """(B,) t = t_min + (1 − t_min)·τ, τ ~ Beta(alpha, beta); Beta(1.5, 1) leans towards the noisy end."""
-    tau = torch.distributions.Beta(torch.tensor(alpha), torch.tensor(beta)).sample((batch_size,))
+    # validate_args would check the parameters' values on the host, a sync inside the training forward.
+    beta_dist = torch.distributions.Beta(torch.tensor(alpha), torch.tensor(beta), validate_args=False)
+    tau = beta_dist.sample((batch_size,))
     return (t_min + (1.0 - t_min) * tau).to(device)
 
 
