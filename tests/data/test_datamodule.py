@@ -139,8 +139,8 @@ def test_processor_adds_prompt_tokens_inside_workers(tiny_synth, tmp_path):
 
     processor = PromptProcessor(demo_tokenizer(), VIEW_TOKENS, factor=16)
     def module(**kwargs):
-        return NuScenesDataModule(root=str(tiny_synth), version="v1.0-mini", image_size=(32, 48), num_sweeps=0,
-                                  cache_dir=str(tmp_path), batch_size=3, **kwargs)
+        return NuScenesDataModule(root=str(tiny_synth), version="v1.0-mini", image_size=(32, 48),
+                                  num_sweeps=0, cache_dir=str(tmp_path), batch_size=3, **kwargs)
 
     dm = module(num_workers=1)
     dm.processor = processor

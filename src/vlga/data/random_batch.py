@@ -13,7 +13,7 @@ from vlga.data.classes import DETECTION_CLASSES
 
 def random_batch(batch_size: int, image_hw: tuple[int, int], num_boxes: int = 8, seed: int = 0) -> dict:
     """Every batch-format key at (B, V = 6, H, W), images already float in [0, 1] as after the device
-    transfer; GT points about 10 m ahead of identity cameras, half of them valid; driving straight at 5 m/s."""
+    transfer; GT points about 10 m ahead of identity cameras, half of them valid; straight on at 5 m/s."""
     g = torch.Generator().manual_seed(seed)
     b, v, m, s = batch_size, len(CAMERAS), num_boxes, NUM_FUTURE_STEPS
     h, w = image_hw
@@ -25,7 +25,7 @@ def random_batch(batch_size: int, image_hw: tuple[int, int], num_boxes: int = 8,
     boxes = torch.randn(b, m, 9, generator=g) * 10
     return {
         "images": torch.rand(b, v, 3, h, w, generator=g),
-        "intrinsics": torch.tensor([[w, 0.0, w / 2], [0.0, w, h / 2], [0.0, 0.0, 1.0]]).expand(b, v, 3, 3).clone(),
+        "intrinsics": torch.tensor([[w, 0.0, w / 2], [0.0, w, h / 2], [0.0, 0.0, 1.0]]).repeat(b, v, 1, 1),
         "cam_to_lidar": torch.eye(4).expand(b, v, 4, 4).clone(),
         "pointmap": pointmap * valid[..., None],
         "pointmap_valid": valid,
