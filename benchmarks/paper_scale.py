@@ -245,8 +245,9 @@ class ShardingPlan:
 
     shard: FSDP (weights, grads, AdamW and EMA split over the world) or DDP (replicated, plus DDP's gradient
     buckets, one fp32 copy of the trainable grads). gathered_fraction: the largest share of all parameters
-    one FSDP unit all-gathers at once, times the units in flight (1.0: the whole model is one unit, as
-    Lightning's FSDPStrategy without an auto-wrap policy does).
+    one FSDP unit all-gathers at once (with its unsharded grads in backward), times the units in flight
+    (1.0: the whole model is one unit, as Lightning's FSDPStrategy without an auto-wrap policy does).
+    Gathered weights are counted at their stored precision (no FSDP mixed-precision casts).
     """
 
     name: str
@@ -269,8 +270,8 @@ def state_bytes(params: dict[str, list[int]], plan: ShardingPlan) -> dict[str, f
     out = {"frozen weights (bf16)": 2 * frozen / div, "trainable weights (fp32)": 4 * trainable / div,
            "grads (fp32)": 4 * trainable / div, "AdamW m, v (fp32)": 8 * trainable / div,
            "EMA (fp32)": 4 * trainable / div}
-    if plan.shard:
-        out["FSDP gathered unit"] = plan.gathered_fraction * (2 * frozen + 4 * trainable) * (1 - 1 / div)
+    if plan.shard:  # a gathered unit holds its full weights and, in backward, its full fp32 grads
+        out["FSDP gathered unit"] = plan.gathered_fraction * (2 * frozen + 8 * trainable) * (1 - 1 / div)
     else:
         out["DDP grad buckets"] = 4 * trainable
     return out
