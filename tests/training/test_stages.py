@@ -5,17 +5,18 @@ import fnmatch
 import pytest
 import torch
 import yaml
-
 from conftest import CONFIGS, fast
+
 from vlga.cli import build_cli
 from vlga.training.stage import Stage
 
 STAGES = {"geometry_stage": {}, "joint_stage": {"--model.init_from": "null"}, "baseline_stage": {}}
 
 
-def trainable_patterns(stage: str) -> list[str]:
+def freezing_patterns(stage: str) -> tuple[list[str], list[str]]:
     cfg = yaml.safe_load(open(f"configs/{stage}.yaml"))
-    return cfg["model"]["stage"]["trainable"]
+    stage = cfg["model"]["stage"]
+    return stage["trainable"], stage.get("frozen", [])
 
 
 @pytest.mark.parametrize("stage", sorted(STAGES))
@@ -27,9 +28,10 @@ def test_stage_trains_exactly_what_its_yaml_says(workdir, stage):
     before = {n: p.detach().clone() for n, p in module.policy.experts.named_parameters()}
     cli.trainer.fit(module, cli.datamodule)
 
-    patterns = trainable_patterns(stage)
+    patterns, frozen = freezing_patterns(stage)
     fixed = tuple(f"{n}.{part}." for n, e in module.policy.experts.items() for part in e.frozen_parts)
-    should_train = {n for n in before if any(fnmatch.fnmatchcase(n, p) for p in patterns) and not n.startswith(fixed)}
+    should_train = {n for n in before if any(fnmatch.fnmatchcase(n, p) for p in patterns)
+                    and not any(fnmatch.fnmatchcase(n, p) for p in frozen) and not n.startswith(fixed)}
     after = dict(module.policy.experts.named_parameters())
     for name, old in before.items():
         if name not in should_train:
@@ -50,6 +52,18 @@ def test_unmatched_freezing_pattern_is_named(workdir):
     cli = build_cli(["--config", "configs/geometry_stage.yaml", *fast()], run=False)
     with pytest.raises(ValueError, match="pattern 'geometery.\\*' matches no parameter"):
         Stage({"geometry.pointmap": 1.0}, ["geometery.*"]).apply(cli.model.policy)
+
+
+def test_frozen_exceptions_stay_frozen_and_an_unmatched_one_is_named(workdir):
+    cli = build_cli(["--config", "configs/geometry_stage.yaml", *fast()], run=False)
+    policy = cli.model.policy
+    Stage({"geometry.pointmap": 1.0}, ["geometry.*"], ["geometry.pointmap_decoder.*"]).apply(policy)
+    params = dict(policy.experts.named_parameters())
+    decoder = [p for n, p in params.items() if n.startswith("geometry.pointmap_decoder.")]
+    assert decoder and not any(p.requires_grad for p in decoder)
+    assert all(p.requires_grad for n, p in params.items() if n.startswith("geometry.layers."))
+    with pytest.raises(ValueError, match="model.stage.frozen: pattern 'geometry.nothing.\\*' matches no parameter"):
+        Stage({"geometry.pointmap": 1.0}, ["geometry.*"], ["geometry.nothing.*"]).apply(policy)
 
 
 def test_joint_stage_starts_from_the_geometry_stage_output(workdir):

@@ -120,6 +120,8 @@ class UnderstandingExpert(Expert):
         (B, N), position_ids (B, 3, N) -> Stream of N tokens.
 
         extras: input_ids (B, N), visual_mask (B, N), deepstack [(B, N, D)] (zero off the image tokens).
+        shared: vision_levels (B, V, levels, gh*gw, C) (the tower's raw levels, batch view order, merge-block
+        token order) and vision_grid = (gh, gw, merge) patches, as ints.
         """
         images = batch["images"]
         if images.ndim != 5 or images.shape[1] != self.config.num_views:
@@ -132,7 +134,7 @@ class UnderstandingExpert(Expert):
         b = images.shape[0]
         ordered = images[:, list(self.config.view_order)]
         patches, grid = patchify(ordered, self.config.vision)
-        vision, deepstack = self.visual(patches, grid)
+        vision, deepstack, raw = self.visual(patches, grid)
         ids, visual = batch["input_ids"], batch["visual_mask"]
         positions = rearrange(batch["position_ids"], "b three n -> three b n")
 
@@ -141,8 +143,13 @@ class UnderstandingExpert(Expert):
         tokens = tokens.masked_scatter(mask, self._per_sample(vision, b).to(tokens.dtype))
         stacked = [torch.zeros_like(tokens).masked_scatter(mask, self._per_sample(f, b).to(tokens.dtype))
                    for f in deepstack]
+        # Shared in batch view order: later experts (P's sparse front end) need not know the prompt's order.
+        batch_order = [list(self.config.view_order).index(v) for v in range(self.config.num_views)]
+        levels = rearrange(torch.stack(raw, dim=1), "(b v) l n c -> b v l n c", b=b)[:, batch_order]
+        # The grid is a shape, so it travels as ints: reading it back from a tensor would sync with the host.
+        shared = {"vision_levels": levels, "vision_grid": (*grid, self.config.vision.spatial_merge_size)}
         return Stream(tokens, batch["attention_mask"], positions,
-                      extras={"input_ids": ids, "visual_mask": visual, "deepstack": stacked})
+                      extras={"input_ids": ids, "visual_mask": visual, "deepstack": stacked}, shared=shared)
 
     @staticmethod
     def _per_sample(features: Tensor, batch: int) -> Tensor:

@@ -13,11 +13,13 @@ from vlga.policy import VLGAPolicy
 @dataclass
 class Stage:
     """loss_weights: ``<expert>.<loss>`` -> weight, 0 = off (geometry stage: ``geometry.pointmap: 1.0``);
-    trainable: fnmatch patterns over ``<expert>.<parameter path>`` names (``geometry.*``); every other
-    parameter is frozen, and an expert's declared ``frozen_parts`` never train."""
+    trainable: fnmatch patterns over ``<expert>.<parameter path>`` names (``geometry.*``); frozen: patterns
+    excepted from ``trainable`` (parts no active loss reaches on the stage's data); every other parameter is
+    frozen, and an expert's declared ``frozen_parts`` never train."""
 
     loss_weights: dict[str, float] = field(default_factory=dict)
     trainable: list[str] = field(default_factory=list)
+    frozen: list[str] = field(default_factory=list)
 
     @property
     def active(self) -> dict[str, float]:
@@ -35,18 +37,20 @@ class Stage:
         if not self.active:
             raise ConfigError(f"{where}.loss_weights: no loss has a non-zero weight")
         fixed = tuple(f"{n}.{part}." for n, e in experts.items() for part in e.frozen_parts)
-        hits = dict.fromkeys(self.trainable, 0)
+        hits = dict.fromkeys(self.trainable + self.frozen, 0)
         training: dict[str, str] = {}  # expert -> first pattern that trains one of its parameters
         for name, p in experts.named_parameters():
             matched = [pat for pat in self.trainable if fnmatch.fnmatchcase(name, pat)]
-            for pat in matched:
+            excluded = [pat for pat in self.frozen if fnmatch.fnmatchcase(name, pat)]
+            for pat in matched + excluded:
                 hits[pat] += 1
-            p.requires_grad_(bool(matched) and not name.startswith(fixed))
+            p.requires_grad_(bool(matched) and not excluded and not name.startswith(fixed))
             if p.requires_grad:
                 training.setdefault(name.partition(".")[0], matched[0])
         unused = [pat for pat, n in hits.items() if n == 0]
         if unused:
-            raise ConfigError(f"{where}.trainable: pattern '{unused[0]}' matches no parameter (experts: "
+            which = "trainable" if unused[0] in self.trainable else "frozen"
+            raise ConfigError(f"{where}.{which}: pattern '{unused[0]}' matches no parameter (experts: "
                               f"{', '.join(experts)}; patterns look like 'geometry.*')")
         with_loss = {key.partition(".")[0] for key in self.active}
         for key in self.active:
