@@ -23,4 +23,4 @@ class Stream:
     position_ids: Tensor | None = None
     segment: Tensor | None = None
     extras: dict[str, Any] = field(default_factory=dict)
-    shared: dict[str, Tensor] = field(default_factory=dict)
+    shared: dict[str, Any] = field(default_factory=dict)
