@@ -67,9 +67,12 @@ def test_bad_config_key_is_one_line(workdir):
 
 def test_unknown_expert_is_one_line(workdir):
     cfg = workdir / "configs/model/tiny.yaml"
-    cfg.write_text(cfg.read_text().replace("type: perception", "type: percepton"))
+    text = cfg.read_text()
+    assert "type: unidrivevla_perception" in text
+    cfg.write_text(text.replace("type: unidrivevla_perception", "type: unidrivevla_percepton"))
     code, err = vlga("fit", "--config", "configs/geometry_stage.yaml", *fast())
-    assert code == 2 and len(err) == 1 and "unknown expert 'percepton'" in err[0] and "perception" in err[0]
+    assert code == 2 and len(err) == 1, err
+    assert "unknown expert 'unidrivevla_percepton'" in err[0] and "unidrivevla_perception" in err[0]
 
 
 def test_bad_expert_config_key_is_one_line(workdir):
