@@ -25,7 +25,11 @@ def test_two_process_ddp_matches_single_process(workdir):
     single = run(workdir, "single", "--data.batch_size", "4")
     ddp = run(workdir, "ddp", "--data.batch_size", "2", "--trainer.devices", "2", "--trainer.strategy", "ddp")
     start = {k: v.detach() for k, v in build_cli(["--config", "configs/geometry_stage.yaml"], run=False).model.state_dict().items()}
-    trained = [k for k in single if not torch.equal(single[k], start[k])]
+    changed = [k for k in single if not torch.equal(single[k], start[k])]
+    # Integer buffers (step counters) count the same optimizer steps in both runs.
+    for k in (k for k in changed if not single[k].is_floating_point()):
+        assert torch.equal(ddp[k], single[k]), f"{k}: {ddp[k]} under DDP, {single[k]} in one process"
+    trained = [k for k in changed if single[k].is_floating_point()]
     assert trained, "the single-process run did not train"
     # Per-rank means of the masked pointmap loss differ slightly from one global mean; Adam then takes
     # steps of the same size in nearly the same direction, so the weights agree closely but not bitwise.
