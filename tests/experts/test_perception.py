@@ -3,7 +3,9 @@ import torch
 from safetensors.torch import save_file
 from toy import toy
 
-from vlga.experts.perception import PerceptionConfig, PerceptionExpert, unidrivevla_key_map
+from vlga.config import ConfigError, from_dict
+from vlga.experts.perception import PerceptionConfig, PerceptionExpert
+from vlga.experts.unidrivevla_perception import UniDriveVLAPerceptionConfig
 from vlga.mot import MoT
 
 
@@ -53,13 +55,12 @@ def test_map_loss_is_skipped_without_map_labels():
     assert "map" not in losses and {"detection", "occupancy", "ego_status"} <= set(losses)
 
 
-def test_checkpoint_round_trip_is_strict_and_frozen(tmp_path):
+def test_checkpoint_round_trip_is_strict(tmp_path):
     src = perception()
     path = tmp_path / "p.safetensors"
     save_file({k: v.contiguous() for k, v in src.state_dict().items()}, str(path))
     loaded = perception(checkpoint=str(path))
     assert all(torch.equal(a, b) for a, b in zip(src.state_dict().values(), loaded.state_dict().values()))
-    assert loaded.is_frozen()
     state = dict(src.state_dict())
     state.pop("queries")
     save_file({k: v.contiguous() for k, v in state.items()}, str(tmp_path / "bad.safetensors"))
@@ -71,18 +72,9 @@ def test_checkpoint_round_trip_is_strict_and_frozen(tmp_path):
         perception(checkpoint=str(tmp_path / "shape.safetensors"))
 
 
-def test_unidrivevla_key_map_loads_mot_weights(tmp_path):
-    src = perception()
-    key_map = unidrivevla_key_map(src.config.num_layers)
-    assert len(key_map) == 11 * src.config.num_layers + 1
-    ours = src.state_dict()
-    theirs = {k: ours[v].contiguous() for k, v in key_map.items()}
-    theirs["planning_head.unified_decoder.some_head.weight"] = torch.zeros(1)  # unmapped keys are ignored
-    save_file(theirs, str(tmp_path / "u.safetensors"))
-    loaded = perception(checkpoint=str(tmp_path / "u.safetensors"), checkpoint_format="unidrivevla")
-    assert torch.equal(loaded.layers[1].self_attn.k_norm.weight, src.layers[1].self_attn.k_norm.weight)
-    assert torch.equal(loaded.layers[0].mlp.down_proj.weight, src.layers[0].mlp.down_proj.weight)
-    del theirs[next(iter(key_map))]
-    save_file(theirs, str(tmp_path / "u2.safetensors"))
-    with pytest.raises(ValueError, match=r"UniDriveVLA layout\): 1 missing \(first: 'planning_head"):
-        perception(checkpoint=str(tmp_path / "u2.safetensors"), checkpoint_format="unidrivevla")
+@pytest.mark.parametrize(("cls", "key"), [(PerceptionConfig, "freeze_checkpoint"), (PerceptionConfig, "checkpoint_format"),
+                                          (UniDriveVLAPerceptionConfig, "freeze_checkpoint")])
+def test_removed_checkpoint_keys_fail_in_one_line_naming_the_key(cls, key):
+    with pytest.raises(ConfigError, match=rf"^model\.experts\.perception\.config: unknown key '{key}'"):
+        from_dict(cls, {key: True}, "model.experts.perception.config")
+

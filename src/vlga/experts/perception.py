@@ -23,48 +23,13 @@ from vlga.heads.map import MapHead
 from vlga.heads.occupancy import OccupancyHead, occupancy_loss
 from vlga.nn.set_loss import set_loss
 
-#: Where UniDriveVLA keeps the perception expert's MoT weights (a Qwen3VLTextModel with embed_tokens removed),
-#: read from its QwenVL3APlanningHead / Qwen3VLWithExpertModel / UniDriveVLA detector code.
-UNIDRIVEVLA_PREFIX = "planning_head.qwen3_vl_with_expert.qwen3_perception_expert."
-_LAYER_PARAMS = (
-    "input_layernorm.weight",
-    "post_attention_layernorm.weight",
-    "self_attn.q_proj.weight",
-    "self_attn.k_proj.weight",
-    "self_attn.v_proj.weight",
-    "self_attn.o_proj.weight",
-    "self_attn.q_norm.weight",
-    "self_attn.k_norm.weight",
-    "mlp.gate_proj.weight",
-    "mlp.up_proj.weight",
-    "mlp.down_proj.weight",
-)
-
-
-def unidrivevla_key_map(num_layers: int) -> dict[str, str]:
-    """UniDriveVLA checkpoint key -> this expert's key, for the MoT layers and final norm only.
-
-    Verified by reading the code: the prefix, Qwen3 parameter names (which vlga.nn.expert_layer reuses) and
-    qk-norm without biases. Not verified: a real checkpoint file (its release is a torch pickle; convert it to
-    safetensors first, vlga never unpickles). UniDriveVLA's query features and heads are 256-d Sparse4D
-    decoders projected up to 1024, so they have no counterpart here and are not mapped.
-    """
-    keys = {
-        f"{UNIDRIVEVLA_PREFIX}layers.{i}.{p}": f"layers.{i}.{p}"
-        for i in range(num_layers)
-        for p in _LAYER_PARAMS
-    }
-    keys[f"{UNIDRIVEVLA_PREFIX}norm.weight"] = "norm.weight"
-    return keys
-
 
 @dataclass
 class PerceptionConfig(ExpertConfig):
     """Query counts: UniDriveVLA uses 900 agents, 100 map, 625 occupancy (25×25), 1 ego; defaults are tiny.
 
-    checkpoint: safetensors weights; checkpoint_format "vlga" (this expert's state_dict, strict) or
-    "unidrivevla" (MoT layers only, via :func:`unidrivevla_key_map`; heads stay as initialised).
-    freeze_checkpoint: a loaded expert gets requires_grad False (VLGA keeps P frozen in every stage).
+    checkpoint: safetensors weights of this expert's state_dict, loaded strictly (whether they train is
+    ``model.stage``'s decision).
     occupancy_cells_per_query: each occupancy query predicts an r×r block of the coarse BEV grid.
     """
 
@@ -80,8 +45,6 @@ class PerceptionConfig(ExpertConfig):
     cls_weight: float = 2.0
     reg_weight: float = 0.25
     checkpoint: str | None = None
-    checkpoint_format: str = "vlga"
-    freeze_checkpoint: bool = True
 
 
 def batch_size_of(batch: Mapping[str, Any], who: str) -> int:
@@ -118,33 +81,10 @@ class PerceptionExpert(Expert):
                 f"divide the {OCC_GRID_SIZE}-cell occupancy labels"
             )
         if config.checkpoint:
-            self.load_checkpoint(config.checkpoint, config.checkpoint_format)
-            if config.freeze_checkpoint:
-                self.requires_grad_(False)
+            weights.load(self, weights.read_file(config.checkpoint), f"perception.checkpoint {config.checkpoint}")
 
     def external_weights(self) -> dict[str, str]:
-        path = self.config.checkpoint
-        if not path:
-            return {}
-        # UniDriveVLA's file holds only the MoT layers and final norm; vlga's holds the whole expert.
-        return {"": path} if self.config.checkpoint_format == "vlga" else {"layers": path, "norm": path}
-
-    def load_checkpoint(self, path: str, checkpoint_format: str) -> None:
-        """Strictly, by :mod:`vlga.weights`: the whole expert ("vlga"), or the MoT layers and final norm
-        through :func:`unidrivevla_key_map` ("unidrivevla", keys named as in that file)."""
-        if checkpoint_format not in ("vlga", "unidrivevla"):
-            raise ValueError(f"perception.checkpoint_format '{checkpoint_format}' is not one of vlga, unidrivevla")
-        where = f"perception.checkpoint {path}"
-        state = weights.as_tensors(weights.read_file(path), where)
-        if checkpoint_format == "vlga":
-            weights.load(self, state, where)
-            return
-        own = self.state_dict()
-        key_map = unidrivevla_key_map(self.config.num_layers)
-        expected = {theirs: weights.TensorInfo.of(own[ours]) for theirs, ours in key_map.items()}
-        found = {k: weights.TensorInfo.of(state[k]) for k in key_map if k in state}  # the rest is not ours
-        weights.check(found, expected, f"{where} (UniDriveVLA layout)")
-        self.load_state_dict({ours: state[theirs] for theirs, ours in key_map.items()}, strict=False)
+        return {"": self.config.checkpoint} if self.config.checkpoint else {}
 
     def embed(self, batch: Mapping[str, Any], upstream: Mapping[str, Mapping[str, Tensor]]) -> Stream:
         b = batch_size_of(batch, "perception")

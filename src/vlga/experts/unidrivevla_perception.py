@@ -36,7 +36,7 @@ class UniDriveVLAPerceptionConfig(ExpertConfig):
     ``vision_levels`` feed it (U). occupancy_head: vlga's BEV occupancy head on the occupancy tokens (trained
     in the baseline stage; UniDriveVLA decodes them with an OccWorld VAE instead, which vlga does not carry, so
     a converted checkpoint needs ``false``). checkpoint: this expert's weights (safetensors, vlga layout, as
-    written by ``vlga convert-unidrivevla``), loaded strictly; freeze_checkpoint: then requires_grad False."""
+    written by ``vlga convert-unidrivevla``), loaded strictly (whether they train is ``model.stage``'s decision)."""
 
     sees: list[str] = field(default_factory=lambda: ["understanding"])
     front_end: SparsePerceptionConfig = field(default_factory=SparsePerceptionConfig)
@@ -46,7 +46,6 @@ class UniDriveVLAPerceptionConfig(ExpertConfig):
     cls_weight: float = 2.0
     reg_weight: float = 0.25
     checkpoint: str | None = None
-    freeze_checkpoint: bool = True
 
 
 class UniDriveVLAPerceptionExpert(Expert):
@@ -68,8 +67,6 @@ class UniDriveVLAPerceptionExpert(Expert):
                                  f"{OCC_GRID_SIZE}-cell occupancy labels")
         if config.checkpoint:
             weights.load(self, weights.read_file(config.checkpoint), f"perception.checkpoint {config.checkpoint}")
-            if config.freeze_checkpoint:
-                self.requires_grad_(False)
 
     def external_weights(self) -> dict[str, str]:
         return {"": self.config.checkpoint} if self.config.checkpoint else {}

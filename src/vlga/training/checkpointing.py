@@ -22,6 +22,18 @@ from vlga.atomic import atomic_write
 SIGTERM_EXIT = 143
 
 
+def counted_steps(trainer) -> int:
+    """The run's optimizer steps (``trainer.estimated_stepping_batches``), leaving the train loader unbuilt.
+
+    Counting builds the fit loop's train loader, and Lightning (2.6) hands a resumed run's saved loader
+    position only to a loader it builds after the loops are restored, which is later than the optimizers are
+    configured; a kept loader would restart a resumed epoch from its first batch.
+    """
+    total = int(trainer.estimated_stepping_batches)
+    trainer.fit_loop._combined_loader = None  # private: no public hook lies between the count and the restore
+    return total
+
+
 class AtomicCheckpointIO(TorchCheckpointIO):
     """``torch.save`` into a synced temporary file renamed onto the target, so a write that fails midway (a
     full disk, a kill) leaves the previous ``last.ckpt`` as it was; reads are ``weights_only`` through

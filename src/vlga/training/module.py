@@ -17,6 +17,7 @@ from vlga.checkpoints import CheckpointError, external_prefixes, load_weights
 from vlga.config import from_dict
 from vlga.policy import PolicyConfig, VLGAPolicy
 from vlga.training.callbacks import EMA
+from vlga.training.checkpointing import counted_steps
 from vlga.training.optim import OptimizerConfig, build_optimizer
 from vlga.training.stage import Stage
 from vlga.weights import TensorInfo
@@ -78,15 +79,20 @@ class VLGAModule(pl.LightningModule):
     def setup(self, stage: str) -> None:
         # init_from seeds a *new* fit; evaluation and resumed fits restore their own checkpoint instead.
         resuming = self._trainer is not None and self.trainer.ckpt_path is not None
-        if stage == "fit" and self.init_from and not resuming:
-            load_weights(self.policy, self.init_from, strict=self.init_strict)
         dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
-        if dm is not None and hasattr(dm, "processor"):  # batches leave the loaders as model input
-            dm.processor = self.policy.processor()
+        self.prepare(dm, load_init=stage == "fit" and not resuming)
+
+    def prepare(self, datamodule: Any = None, load_init: bool = True) -> None:
+        """What a fit starts from: ``init_from``'s weights (when ``load_init``), and ``datamodule`` handed
+        this policy's batch processor while the planner takes the DataModule's action statistics."""
+        if load_init and self.init_from:
+            load_weights(self.policy, self.init_from, strict=self.init_strict)
+        if datamodule is not None and hasattr(datamodule, "processor"):  # batches leave the loaders as input
+            datamodule.processor = self.policy.processor()
         name = self.policy.config.planner
         planner = self.policy.experts[name] if name in self.policy.experts else None
-        if dm is not None and hasattr(dm, "action_stats") and hasattr(planner, "set_action_stats"):
-            stats = dm.action_stats()
+        if datamodule is not None and hasattr(datamodule, "action_stats") and hasattr(planner, "set_action_stats"):
+            stats = datamodule.action_stats()
             planner.set_action_stats(stats["mean"], stats["std"])
 
     # --- training -----------------------------------------------------------------------------------
@@ -113,13 +119,8 @@ class VLGAModule(pl.LightningModule):
             self.log(f"val/{k}", v, batch_size=bs, sync_dist=True)
 
     def configure_optimizers(self):
-        total = 1
-        if self._trainer is not None:
-            total = self.trainer.estimated_stepping_batches
-            # Counting the batches built the train loader before a resumed run's loops are restored, and the
-            # fit loop would then never give it the checkpoint's position in the epoch: have it built again.
-            self.trainer.fit_loop._combined_loader = None
-        return build_optimizer(self, self.optimizer_config, int(total))
+        total = counted_steps(self.trainer) if self._trainer is not None else 1
+        return build_optimizer(self, self.optimizer_config, total)
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         """Leave out frozen parts that their experts reload from their own files (the VLM, DVGT-2, P)."""
