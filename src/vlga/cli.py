@@ -20,6 +20,7 @@ TOOLS: dict[str, str] = {
     "b2d-score": "vlga.closed_loop.b2d_score:main",
     "convert-unidrivevla": "vlga.convert.unidrivevla:main",
     "drive": "vlga.sim.drive:main",
+    "ablate": "vlga.cli:ablate_main",
 }
 USAGE = f"usage: vlga {{{','.join(LIGHTNING + tuple(TOOLS))}}} ... (vlga COMMAND --help for details)"
 
@@ -208,6 +209,43 @@ def export_main(argv: list[str]) -> int:
     src = latest_checkpoint(args.ckpt)
     out = export_safetensors(load_policy(src), args.out, overwrite=args.force)
     print(f"exported {src} -> {out}")
+    return 0
+
+
+def ablate_main(argv: list[str]) -> int:
+    from vlga.training.ablation import ROWS, STAGE_FILES, AblationConfig, run_ablation
+
+    lightning = argv[argv.index("--") + 1:] if "--" in argv else []
+    own = argv[:argv.index("--")] if "--" in argv else argv
+    p = ArgumentParser(prog="vlga ablate",
+                       description="Train the paper's Tab. 5 rows through the real stages for N seeds, evaluate "
+                                   "each as `vlga test` does, and write OUT/ablation.json, .md (tables) and .png. "
+                                   "Resumable: run it again to continue; finished runs are reused. Flags after "
+                                   "`--` go to every fit and test (e.g. -- --trainer.max_steps 5).")
+    p.add_argument("--seeds", type=int, default=3, help="seeds per row (0..N-1), default 3")
+    p.add_argument("--out", required=True, help="directory of the ablation's runs and results")
+    p.add_argument("--rows", nargs="+", default=list(ROWS), help=f"row configs: names under configs/ablation/ "
+                   f"or YAML paths (default: {' '.join(ROWS)})")
+    p.add_argument("--config", action="append", default=[], metavar="[STAGE:]YAML",
+                   help=f"overlay for every stage, or for one ({', '.join(STAGE_FILES)}; joint = the rows), "
+                        f"e.g. joint:configs/nuscenes/joint_base.yaml; repeatable")
+    p.add_argument("--no-baseline", action="store_true",
+                   help="the model config loads pretrained P and A (UniDriveVLA): skip the baseline stage")
+    p.add_argument("--resamples", type=int, default=2000, help="bootstrap resamplings of the val samples")
+    args = p.parse_args(own)
+    overlays = []
+    for value in args.config:
+        stage, sep, rest = value.partition(":")
+        named = sep and "/" not in stage and not Path(value).exists()
+        overlays.append((stage, Path(rest)) if named else (None, Path(value)))
+
+    def launch(command: list[str]) -> None:
+        check_configs(command[1:])
+        build_cli(command)
+
+    run_ablation(AblationConfig(out=Path(args.out), seeds=args.seeds, rows=args.rows, overlays=overlays,
+                                lightning_args=lightning, baseline=not args.no_baseline,
+                                resamples=args.resamples), launch)
     return 0
 
 

@@ -56,6 +56,17 @@ def test_batch_layout(datamodule):
     assert torch.allclose(out["images"] * 255.0, images_u8.float())
 
 
+def test_batches_carry_each_scene_description(datamodule, tiny_synth):
+    import json
+
+    scenes = {r["token"]: r["description"] for r in json.loads((tiny_synth / "v1.0-mini" / "scene.json").read_text())}
+    seen = set()
+    for batch in datamodule.val_dataloader():
+        assert batch["scene_description"] == [scenes[t] for t in batch["scene_token"]]
+        seen.update(batch["scene_description"])
+    assert seen and all(d.startswith("synthetic ") for d in seen)
+
+
 def test_collate_pads_boxes_with_masks():
     def item(m):
         return {

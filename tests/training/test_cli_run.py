@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+import pytest
 import torch
 from safetensors.torch import load_file
 
@@ -34,6 +35,31 @@ def test_fit_test_export_round_trip(workdir, capsys):
         for protocol in ("stp3", "uniad"):
             assert set(report[setting][protocol]) >= {"L2_1s", "L2_2s", "L2_3s", "L2_avg", "col_avg"}
     assert (ckpt.parent / "planning_metrics.csv").exists()
+    # the reference planners on the same samples, scored by PlanningMetrics here from the batch itself
+    from vlga.data.datamodule import NuScenesDataModule
+    from vlga.heads.baselines import constant_velocity_plan
+    from vlga.metrics import PlanningMetrics
+
+    assert "| constant velocity | with ego status |" in out and "| standing still | without ego status |" in out
+    dm = NuScenesDataModule(batch_size=2)
+    dm.setup("test")
+    batch = next(iter(dm.test_dataloader()))
+    past_velocity = -batch["ego_past_traj"][:, -1] / 0.5 * batch["ego_past_mask"][:, -1:]
+    for planner, setting, plan in [
+            ("constant_velocity", "with ego status", constant_velocity_plan(batch["ego_velocity"])),
+            ("constant_velocity", "without ego status", constant_velocity_plan(past_velocity)),
+            ("standing_still", "with ego status", torch.zeros(2, 6, 2))]:
+        for protocol in ("stp3", "uniad"):
+            metric = PlanningMetrics(protocol)
+            metric.update(plan, batch["ego_fut_traj"], batch["ego_fut_mask"], batch["occupancy"])
+            expected = {k: float(v) for k, v in metric.compute().items()}
+            assert report[planner][setting][protocol] == pytest.approx(expected), (planner, setting, protocol)
+    # the demo's scenes name their kind: one val batch is one scene's samples
+    (kind,) = report["per_kind"]["policy"]
+    assert batch["scene_description"] == [f"synthetic {kind}"] * 2
+    assert report["per_kind"]["policy"][kind] == {s: report[s] for s in ("with ego status", "without ego status")}
+    samples = json.loads((ckpt.parent / "planning_samples.json").read_text())
+    assert samples["sample_token"] == batch["sample_token"] and samples["kind"] == [kind, kind]
 
     exported = workdir / "policy.safetensors"
     assert main(["export", "--ckpt", str(ckpt.parent.parent), "--out", str(exported)]) == 0

@@ -20,7 +20,7 @@ _PADDED = {
     "gt_fut_boxes": (1, 0.0),
     "gt_fut_boxes_mask": (1, False),
 }
-_STRINGS = ("sample_token", "scene_token")
+_STRINGS = ("sample_token", "scene_token", "scene_description")
 
 
 def _pad(t: torch.Tensor, axis: int, size: int, value: float) -> torch.Tensor:

@@ -83,7 +83,8 @@ class NuScenesDataset(SampleDataset):
         path = self.cache / entry.file
         if path.exists():
             cached = decode_sample(path.read_bytes(), path)
-            if cached.meta.get("config") == self.config.to_json():
+            # A sample cached before scene descriptions were recorded is built again.
+            if cached.meta.get("config") == self.config.to_json() and "scene_description" in cached.meta:
                 return cached
         assert self._builder is not None
         sample = self._builder.build(entry.sample_token)

@@ -62,6 +62,7 @@ class NuScenesSource:
             future_agents=[
                 None if later is None else self._agents(later, global_to_lidar, index) for later in future
             ],
+            scene_description=scene.get("description"),
         )
 
     def future_waypoints(self, sample_token: str) -> tuple[np.ndarray, np.ndarray]:

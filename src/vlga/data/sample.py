@@ -38,10 +38,10 @@ class SampleConfig:
 
 @dataclass(frozen=True)
 class PreparedSample:
-    """Numeric arrays (keys in docs/batch_format.md, pointmaps sparse) and string metadata."""
+    """Numeric arrays (keys in docs/batch_format.md, pointmaps sparse) and string metadata (None where unknown)."""
 
     arrays: dict[str, np.ndarray]
-    meta: dict[str, str]
+    meta: dict[str, str | None]
 
 
 class SampleBuilder:
@@ -77,6 +77,7 @@ class SampleBuilder:
             "scene_token": raw.scene_token,
             "image_files": json.dumps([view.image_file for view in raw.cameras]),
             "image_native_hw": json.dumps([[int(h), int(w)] for h, w in (v.native_hw for v in raw.cameras)]),
+            "scene_description": raw.scene_description,
         }
         return PreparedSample(arrays, meta)
 

@@ -72,6 +72,8 @@ class SampleDataset(Dataset, ABC):
             "pointmap_valid": torch.from_numpy(np.stack([d[1] for d in dense])),
             "sample_token": sample.meta["sample_token"],
             "scene_token": sample.meta["scene_token"],
+            # Evaluation breaks metrics down by it (the embedded set's scenario kind); None where unrecorded.
+            "scene_description": sample.meta.get("scene_description"),
         }
         keep = self._box_subset(a["gt_boxes"])
         extras = sorted(set(a) - set(_FIXED + _PER_AGENT + _PER_STEP_AGENT + _SPARSE))

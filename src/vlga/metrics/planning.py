@@ -28,6 +28,8 @@ from vlga.conventions.horizon import NUM_FUTURE_STEPS
 from vlga.metrics.collision import ego_box_collides
 
 PROTOCOLS = ("uniad", "stp3")
+#: Ego-status settings of an evaluation, in Tab. 1 order: GT ego status, or the policy's own prediction of it.
+SETTINGS = ("with ego status", "without ego status")
 # 0.5 s steps: indices 1, 3, 5 are the waypoints at 1 s, 2 s, 3 s.
 HORIZON_STEP_INDEX = {"1s": 1, "2s": 3, "3s": 5}
 METRIC_KEYS = tuple(f"{name}_{h}" for name in ("L2", "col") for h in (*HORIZON_STEP_INDEX, "avg"))
@@ -69,6 +71,20 @@ def _check_inputs(pred_traj, gt_traj, gt_mask, occupancy) -> None:
         raise ValueError("pred_traj and gt_traj must be finite")
 
 
+def planning_errors(
+    pred_traj: torch.Tensor, gt_traj: torch.Tensor, gt_mask: torch.Tensor, occupancy: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-sample terms the protocols average: (B, 6) float64 L2 in m (0 at masked steps) and (B, 6) float64
+    collision, 1 where the planned box hits occupancy and the GT box does not. Inputs as in ``update``."""
+    _check_inputs(pred_traj, gt_traj, gt_mask, occupancy)
+    pred = pred_traj.detach().to(torch.float64)
+    gt = gt_traj.detach().to(torch.float64)
+    mask = gt_mask.to(torch.float64).unsqueeze(-1)
+    l2_m = torch.sqrt(((pred - gt) ** 2 * mask).sum(dim=-1))
+    collides = ego_box_collides(pred, occupancy) & ~ego_box_collides(gt, occupancy)
+    return l2_m, collides.to(torch.float64)
+
+
 class PlanningMetrics(Metric):
     """L2 (m) and collision rate (fraction) at 1/2/3 s and their mean (``METRIC_KEYS``), one protocol."""
 
@@ -90,16 +106,10 @@ class PlanningMetrics(Metric):
         self, pred_traj: torch.Tensor, gt_traj: torch.Tensor, gt_mask: torch.Tensor, occupancy: torch.Tensor
     ) -> None:
         """Add a batch: trajs (B, 6, 2) m LIDAR_TOP, gt_mask (B, 6) bool, occupancy (B, 6, 200, 200)."""
-        _check_inputs(pred_traj, gt_traj, gt_mask, occupancy)
-        pred = pred_traj.detach().to(torch.float64)
-        gt = gt_traj.detach().to(torch.float64)
-        mask = gt_mask.to(torch.float64).unsqueeze(-1)
-        self.l2_sum_m += torch.sqrt(((pred - gt) ** 2 * mask).sum(dim=-1)).sum(dim=0)
-
-        gt_collides = ego_box_collides(gt, occupancy)
-        pred_collides = ego_box_collides(pred, occupancy)
-        self.collision_count += (pred_collides & ~gt_collides).sum(dim=0).to(torch.float64)
-        self.sample_count += pred.shape[0]
+        l2_m, collides = planning_errors(pred_traj, gt_traj, gt_mask, occupancy)
+        self.l2_sum_m += l2_m.sum(dim=0)
+        self.collision_count += collides.sum(dim=0)
+        self.sample_count += l2_m.shape[0]
 
     def compute(self) -> dict[str, torch.Tensor]:
         """Read out ``METRIC_KEYS`` (float64 scalars); raises if no sample was seen."""

@@ -15,6 +15,8 @@ from vlga import weights
 from vlga.atomic import atomic_write_bytes
 from vlga.checkpoints import CheckpointError, external_prefixes, load_weights
 from vlga.config import from_dict
+from vlga.conventions.horizon import STEP_S
+from vlga.heads.baselines import constant_velocity_plan
 from vlga.policy import PolicyConfig, VLGAPolicy
 from vlga.training.callbacks import EMA
 from vlga.training.optim import OptimizerConfig, build_optimizer
@@ -22,6 +24,8 @@ from vlga.training.stage import Stage
 from vlga.weights import TensorInfo
 
 EGO_SOURCES = ("gt", "predicted")
+#: The report's name of each ego-status source.
+_SETTING = {"gt": "with ego status", "predicted": "without ego status"}
 
 
 @dataclass
@@ -65,7 +69,7 @@ class VLGAModule(pl.LightningModule):
                 raise ValueError(f"model.eval_ego_sources: unknown '{source}' (choose from {', '.join(EGO_SOURCES)})")
         self.report_dir = report_dir
         self.loaded_ema: dict[str, torch.Tensor] | None = None
-        self._metrics = None
+        self._evaluation = None
         self._predictions: list[dict[str, Any]] = []
         self.init_from, self.init_strict = init_from, init_strict
         self._base_seed = torch.initial_seed()
@@ -148,44 +152,50 @@ class VLGAModule(pl.LightningModule):
                       {k: TensorInfo.of(v) for k, v in own.items()}, where)
 
     # --- evaluation -----------------------------------------------------------------------------------
-    def _planning_metrics(self):
-        if self._metrics is None:
-            from vlga.metrics import PlanningMetrics
-
-            self._metrics = torch.nn.ModuleDict({
-                src: torch.nn.ModuleDict({p: PlanningMetrics(protocol=p) for p in ("stp3", "uniad")})
-                for src in self.eval_ego_sources}).to(self.device)
-        return self._metrics
-
     def plan(self, batch: dict[str, Any], ego_status_source: str = "gt") -> torch.Tensor:
         """(B, 6, 2) planned waypoints, metres, current LIDAR_TOP frame."""
         return self.policy.plan(batch, ego_status_source=ego_status_source)["trajectory"]
 
+    def on_test_epoch_start(self) -> None:
+        from vlga.metrics.evaluation import EvaluationBuilder
+
+        self._evaluation = EvaluationBuilder()
+
     def test_step(self, batch: dict[str, Any], batch_idx: int) -> None:
-        metrics = self._planning_metrics()
+        """Scores the policy under each ego-status source, and the reference planners on the same samples."""
+        evaluation = self._evaluation
+        evaluation.add_samples(batch["sample_token"], batch.get("scene_description"))
         for source in self.eval_ego_sources:
-            pred = self.plan(batch, source)
-            for metric in metrics[source].values():
-                metric.update(pred.float(), batch["ego_fut_traj"], batch["ego_fut_mask"], batch["occupancy"])
+            setting = _SETTING[source]
+            evaluation.add("policy", setting, self.plan(batch, source), batch)
+            evaluation.add("constant_velocity", setting, constant_velocity_baseline(batch, source), batch)
+            evaluation.add("standing_still", setting, torch.zeros_like(batch["ego_fut_traj"]), batch)
 
     def on_test_epoch_end(self) -> None:
-        metrics = self._planning_metrics()
-        results = {}
-        for source, per_protocol in metrics.items():
-            label = "with ego status" if source == "gt" else "without ego status"
-            results[label] = {}
-            for protocol, metric in per_protocol.items():
-                values = {k: float(v) for k, v in metric.compute().items()}
-                results[label][protocol] = values
+        from vlga.metrics.evaluation import PLANNERS, merge
+
+        evaluation = self._evaluation.build()
+        if self.trainer.world_size > 1:  # each rank scored its own samples
+            parts = [None] * self.trainer.world_size
+            torch.distributed.all_gather_object(parts, evaluation)
+            evaluation = merge(parts)
+        results = evaluation.results("policy")
+        for label, per_protocol in results.items():
+            source = next(s for s, name in _SETTING.items() if name == label)
+            for protocol, values in per_protocol.items():
                 for k, v in values.items():
                     self.log(f"test/{source}/{protocol}/{k}", v, sync_dist=False)
-                metric.reset()
         if self.trainer.is_global_zero:
-            from vlga.metrics.report import planning_table, write_report
+            from vlga.metrics.report import per_kind_table, planning_table, write_report
 
-            print("\n" + planning_table(results))
+            baselines = {p: evaluation.results(p) for p in PLANNERS if p != "policy"}
+            kinds = {p: evaluation.per_kind(p) for p in PLANNERS}
+            per_kind = None if kinds["policy"] is None else kinds
+            print("\n" + planning_table(results, baselines))
+            if per_kind is not None:
+                print(per_kind_table(per_kind))
             out = Path(self.report_dir or self._report_directory())
-            paths = write_report(results, out)
+            paths = write_report(results, out, baselines, per_kind, evaluation.to_json())
             print(f"planning metrics written to {paths[0]} and {paths[1]}")
 
     def _report_directory(self) -> str:
@@ -211,6 +221,17 @@ class VLGAModule(pl.LightningModule):
         path = Path(self.report_dir or self._report_directory()) / f"predictions_rank{self.global_rank}.json"
         atomic_write_bytes(path, json.dumps(rows, indent=1).encode())
         print(f"predictions for {len(rows)} samples written to {path}")
+
+
+def constant_velocity_baseline(batch: dict[str, Any], ego_status_source: str) -> torch.Tensor:
+    """(B, 6, 2) m: the velocity held for 3 s; with ego status the GT ``ego_velocity``, without it the last
+    past step's displacement (what a planner without the CAN bus knows; 0 where that step is missing)."""
+    if ego_status_source == "gt":
+        velocity = batch["ego_velocity"].float()
+    else:
+        last = batch["ego_past_traj"][:, -1].float() * batch["ego_past_mask"][:, -1:].float()
+        velocity = -last / STEP_S
+    return constant_velocity_plan(velocity)
 
 
 class NonFiniteLossError(ValueError):
