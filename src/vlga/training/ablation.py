@@ -100,9 +100,11 @@ def _nested(data: Mapping | None, *keys: str, default=None):
 
 
 def _stage_run_dirs() -> dict[str, str]:
-    """``<logger save_dir>/<name>`` of each stage YAML -> stage: what a row's init_from names to start there."""
+    """``<logger save_dir>/<name>`` of the stages a row may start from -> stage: what a row's init_from names
+    to start there (``runs/geometry_stage``)."""
     out = {}
-    for stage, path in STAGE_FILES.items():
+    for stage in ("baseline", "geometry"):
+        path = STAGE_FILES[stage]
         init = _nested(read_yaml(path), "trainer", "logger", "init_args", default={})
         if isinstance(init, Mapping) and init.get("save_dir") and init.get("name"):
             out[str(Path(init["save_dir"]) / init["name"])] = stage
@@ -152,7 +154,9 @@ def plan_seed(cfg: AblationConfig, seed: int) -> list[Run]:
         start = stage_dirs.get(str(Path(init))) if init else ("baseline" if cfg.baseline else None)
         if start == "baseline" and not cfg.baseline:
             raise ConfigError(f"{path}: model.init_from names the baseline stage's run, but --no-baseline skips it")
-        configs = [STAGE_FILES["joint"], *([FROM_BASELINE] if start == "baseline" else []), path, *overlays("joint")]
+        # The row's YAML last: what makes the row (its losses, dropped experts, start) wins over size and
+        # schedule overlays such as configs/nuscenes/joint_base.yaml, which name a start of their own.
+        configs = [STAGE_FILES["joint"], *overlays("joint"), *([FROM_BASELINE] if start == "baseline" else []), path]
         args = placed(row_name(row)) + (["--model.init_from", str(seed_dir / start)] if start else [])
         rows.append(Run(row_name(row), configs, args + cfg.lightning_args, evaluate=True))
         needs |= {start} if start else set()

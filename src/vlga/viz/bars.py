@@ -50,7 +50,7 @@ def render_panel_bars(panel: Panel, size_hw: tuple[int, int] = (420, 520)) -> np
     """(H, W, 3) uint8 BGR: bars at the mean of each entry's values, its values as dots, a labelled y axis."""
     h, w = size_hw
     img = np.full((h, w, 3), 255, np.uint8)
-    left, right, top, bottom = 64, 16, 40, 110
+    left, right, top, bottom = 64, 16, 40, 72
     names = list(panel.values)
     if not names:
         raise ValueError(f"panel {panel.title!r} has no bars")
