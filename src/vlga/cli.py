@@ -112,7 +112,7 @@ def build_cli(args: list[str], run: bool = True):
     from vlga import weights
     from vlga.checkpoints import latest_checkpoint
     from vlga.data.sample_datamodule import SampleDataModule
-    from vlga.training.checkpointing import AtomicCheckpointIO
+    from vlga.training.checkpointing import AtomicCheckpointIO, RunConfigSave
     from vlga.training.module import VLGAModule
     from vlga.weights import CheckpointError
 
@@ -167,7 +167,8 @@ def build_cli(args: list[str], run: bool = True):
     # Subclass mode: a plain `data:` block is the nuScenes/demo module; Bench2Drive names its class_path.
     # The module adds its EMA itself (configure_callbacks).
     return VLGACLI(VLGAModule, SampleDataModule, subclass_mode_data=True, args=args_or_none, run=run,
-                   seed_everything_default=0, save_config_kwargs={"overwrite": True},
+                   seed_everything_default=0, save_config_callback=RunConfigSave,
+                   save_config_kwargs={"overwrite": True},
                    parser_kwargs={"exit_on_error": False})
 
 

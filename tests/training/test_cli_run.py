@@ -25,10 +25,14 @@ def test_fit_test_export_round_trip(workdir, capsys):
     raw = torch.load(ckpt, map_location="cpu", weights_only=True)  # nothing in it needs unpickling
     assert "vlga_ema" in raw and all(k.startswith("geometry.") for k in raw["vlga_ema"])
 
+    # without a logger no run directory exists: the user's own config.yaml in the working directory stays
+    (workdir / "config.yaml").write_text("mine: 1\n")
     assert main(["test", "--config", "configs/geometry_stage.yaml", "--trainer.limit_test_batches", "1",
-                 "--trainer.enable_progress_bar", "false"]) == 0
+                 "--trainer.enable_progress_bar", "false", "--trainer.logger", "false"]) == 0
+    assert (workdir / "config.yaml").read_text() == "mine: 1\n"
     out = capsys.readouterr().out
-    assert f"using checkpoint {ckpt.relative_to(workdir)}" in out
+    (used,) = [line.removeprefix("using checkpoint ") for line in out.splitlines() if line.startswith("using checkpoint")]
+    assert (workdir / used).resolve() == ckpt.resolve()
     assert "with ego status" in out and "without ego status" in out
     report = json.loads((ckpt.parent / "planning_metrics.json").read_text())
     for setting in ("with ego status", "without ego status"):

@@ -14,6 +14,7 @@ from typing import Any
 import torch
 from lightning.fabric.plugins.io.torch_io import TorchCheckpointIO
 from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.cli import SaveConfigCallback
 
 from vlga import weights
 from vlga.atomic import atomic_write
@@ -92,3 +93,12 @@ class RunCheckpoint(ModelCheckpoint):
 
     def on_validation_end(self, trainer, pl_module) -> None:
         """Checkpoints are step-driven; validation neither triggers nor defers one."""
+
+
+class RunConfigSave(SaveConfigCallback):
+    """The resolved config, saved as ``config.yaml`` into the run's log directory; a run without a logger has
+    none (Lightning would fall back to the working directory and overwrite a user's own ``config.yaml``)."""
+
+    def setup(self, trainer, pl_module, stage: str) -> None:
+        if trainer.logger is not None:
+            super().setup(trainer, pl_module, stage)
