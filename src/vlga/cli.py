@@ -127,7 +127,11 @@ def build_cli(args: list[str], run: bool = True):
             path = self.config[sub].get("ckpt_path") if sub else None
             if path and path != "last":
                 weights.read_file(path)
-            super()._parse_ckpt_path()
+            # Lightning would lay the checkpoint's model arguments over the command line, silently dropping
+            # e.g. --model.report_dir; with a --config, the config and flags are what runs (as for `last`, and a
+            # checkpoint of another model is refused when its weights load).
+            if sub and not self.config[sub].get("config"):
+                super()._parse_ckpt_path()
 
         def _instantiate_trainer(self, config, callbacks):
             # Every checkpoint the trainer writes or reads: atomic writes, weights-only reads.

@@ -25,8 +25,11 @@ def test_frozen_backbone_is_not_copied_into_checkpoints(workdir):
     assert any(".geometry.layers." in k for k in raw["state_dict"])  # trained weights are all there
 
     # test and resume restore the left-out tensors from the backbone file; export writes them out in full
+    # an explicit checkpoint: the command line's model arguments still apply (Lightning's own merge drops them)
     assert main(["test", "--config", "configs/geometry_stage.yaml", "--trainer.limit_test_batches", "1",
-                 "--trainer.enable_progress_bar", "false"]) == 0
+                 "--trainer.enable_progress_bar", "false", "--ckpt_path", str(ckpt),
+                 "--model.report_dir", "reports"]) == 0
+    assert (workdir / "reports" / "planning_metrics.json").is_file()
     assert main(["fit", "--config", "configs/geometry_stage.yaml", *fast("--trainer.max_epochs", "2"),
                  "--ckpt_path", str(ckpt)]) == 0
     from safetensors.torch import load_file
