@@ -18,8 +18,9 @@ prefix + 10 Euler steps):
   allocator's fragmentation are not seen (allow, unmeasured, some 5-15 % on top); SDPA on CPU
   keeps a logsumexp per query as the CUDA kernels do; activations are taken as linear in the micro-batch;
 - the memory model per GPU (weights: frozen bf16, trainable fp32; fp32 grads, AdamW m and v, EMA copy)
-  for a sharding plan (:class:`ShardingPlan`: DDP, FSDP as shipped = one unit, FSDP per layer) and the
-  verdict: peak GB per GPU, the largest micro-batch under 80 GB, step time at 40 % MFU of 989 TFLOP/s.
+  for a sharding plan (:class:`ShardingPlan`: DDP, FSDP as one unit, FSDP per layer, and the shipped FSDP2
+  plan of :mod:`vlga.sharding`) and the verdict for the plan each config ships: peak GB per GPU, the largest
+  micro-batch under 80 GB, step time at 40 % MFU of 989 TFLOP/s.
 
 A weightless build tokenizes with the generated demo tokenizer, whose prompt has about 707 text tokens;
 Qwen's would have about 680 (2,588 characters of system and user prompt at ~4.3 characters per token, digits
@@ -254,15 +255,40 @@ class ShardingPlan:
     world: int
     shard: bool
     gathered_fraction: float = 0.0
+    #: vlga.sharding's FSDP2 plan: one unit per expert block of each MoT layer (``layers_in_flight`` MoT
+    #: layers gathered at once), the trained rest in the root unit (gathered, with its fp32 grads, for the
+    #: whole step), the frozen rest (vision tower, DVGT-2, P's front end) whole on every GPU.
+    block_units: bool = False
+    layers_in_flight: int = 2
 
 
 def plans(num_layers: int) -> list[ShardingPlan]:
     return [ShardingPlan("DDP x8", NUM_GPUS, False),
-            ShardingPlan("FSDP x8, one unit (as shipped for Large)", NUM_GPUS, True, 1.0),
-            ShardingPlan("FSDP x8, per MoT layer (2 in flight)", NUM_GPUS, True, 2.0 / num_layers)]
+            ShardingPlan("FSDP x8, one unit (FSDPStrategy, no wrap)", NUM_GPUS, True, 1.0),
+            ShardingPlan("FSDP x8, per MoT layer (2 in flight)", NUM_GPUS, True, 2.0 / num_layers),
+            ShardingPlan("FSDP2 x8, vlga.sharding (as shipped)", NUM_GPUS, True, block_units=True)]
 
 
-def state_bytes(params: dict[str, list[int]], plan: ShardingPlan) -> dict[str, float]:
+@dataclass(frozen=True)
+class Split:
+    """[trainable, frozen] parameter counts inside the experts' MoT layers (blocks) and outside them (rest)."""
+
+    blocks: tuple[int, int]
+    rest: tuple[int, int]
+    num_layers: int
+
+    @staticmethod
+    def of(policy: VLGAPolicy) -> Split:
+        counts = {"blocks": [0, 0], "rest": [0, 0]}
+        for expert in policy.experts.values():
+            in_layers = {id(p) for p in expert.layers.parameters()}
+            for p in expert.parameters():
+                counts["blocks" if id(p) in in_layers else "rest"][0 if p.requires_grad else 1] += p.numel()
+        layers = max(e.config.num_layers for e in policy.experts.values())
+        return Split(tuple(counts["blocks"]), tuple(counts["rest"]), layers)
+
+
+def state_bytes(params: dict[str, list[int]], plan: ShardingPlan, split: Split | None = None) -> dict[str, float]:
     """Per-GPU bytes of weights (frozen bf16, trainable fp32), fp32 grads, AdamW m + v, EMA."""
     trainable = sum(t for t, _ in params.values())
     frozen = sum(f for _, f in params.values())
@@ -270,20 +296,29 @@ def state_bytes(params: dict[str, list[int]], plan: ShardingPlan) -> dict[str, f
     out = {"frozen weights (bf16)": 2 * frozen / div, "trainable weights (fp32)": 4 * trainable / div,
            "grads (fp32)": 4 * trainable / div, "AdamW m, v (fp32)": 8 * trainable / div,
            "EMA (fp32)": 4 * trainable / div}
-    if plan.shard:  # a gathered unit holds its full weights and, in backward, its full fp32 grads
+    if plan.block_units:
+        if split is None:
+            raise ValueError(f"{plan.name}: the per-block plan needs the layer / rest split")
+        (block_t, block_f), (rest_t, rest_f) = split.blocks, split.rest
+        out["frozen weights (bf16)"] = 2 * block_f / div + 2 * rest_f
+        out["FSDP root unit (rest, gathered)"] = 8 * rest_t * (1 - 1 / div)
+        out["FSDP gathered layers"] = (plan.layers_in_flight / split.num_layers) * (2 * block_f + 8 * block_t) \
+            * (1 - 1 / div)
+    elif plan.shard:  # a gathered unit holds its full weights and, in backward, its full fp32 grads
         out["FSDP gathered unit"] = plan.gathered_fraction * (2 * frozen + 8 * trainable) * (1 - 1 / div)
     else:
         out["DDP grad buckets"] = 4 * trainable
     return out
 
 
-def peak_gb(params: dict[str, list[int]], plan: ShardingPlan, activation_bytes: int, micro_batch: int
-            ) -> float:
-    return (sum(state_bytes(params, plan).values()) + micro_batch * activation_bytes) / GB
+def peak_gb(params: dict[str, list[int]], plan: ShardingPlan, activation_bytes: int, micro_batch: int,
+            split: Split | None = None) -> float:
+    return (sum(state_bytes(params, plan, split).values()) + micro_batch * activation_bytes) / GB
 
 
-def max_micro_batch(params: dict[str, list[int]], plan: ShardingPlan, activation_bytes: int) -> int:
-    fixed = sum(state_bytes(params, plan).values())
+def max_micro_batch(params: dict[str, list[int]], plan: ShardingPlan, activation_bytes: int,
+                    split: Split | None = None) -> int:
+    fixed = sum(state_bytes(params, plan, split).values())
     return max(0, int((GPU_GB * GB - fixed) // max(activation_bytes, 1)))
 
 
@@ -301,9 +336,11 @@ def run_model(model: str, image_hw: tuple[int, int], text_tokens: int) -> dict[s
           f"micro-batch 1, 6 x 3 x {image_hw[0]} x {image_hw[1]}, prompt {tokens}, {layers} MoT layers")
     out: dict[str, float] = {}
     results: dict[str, tuple[dict[str, list[int]], Measured]] = {}
+    splits: dict[str, Split] = {}
     for stage_name, stage in STAGES.items():
         stage.apply(policy)
         params = parameters(policy)
+        splits[stage_name] = Split.of(policy)
 
         with mode:
             results[stage_name] = (params, measure(policy, lambda: policy.losses(batch, stage.active)[0]))
@@ -338,15 +375,15 @@ def run_model(model: str, image_hw: tuple[int, int], text_tokens: int) -> dict[s
         params, m = results[stage_name]
         print(f"\nmemory model per GPU, {stage_name} stage, micro-batch 1 (GB)")
         for plan in plans(layers):
-            parts = state_bytes(params, plan)
+            parts = state_bytes(params, plan, splits[stage_name])
             detail = ", ".join(f"{k} {v / GB:.1f}" for k, v in parts.items())
-            print(f"  {plan.name:42s} {peak_gb(params, plan, m.activation_bytes, 1):7.1f}  = {detail}, "
-                  f"activations {m.activation_bytes / GB:.1f}")
-    shipped = plans(layers)[0 if model == "base" else 1]
+            print(f"  {plan.name:42s} {peak_gb(params, plan, m.activation_bytes, 1, splits[stage_name]):7.1f}"
+                  f"  = {detail}, activations {m.activation_bytes / GB:.1f}")
+    shipped = plans(layers)[0 if model == "base" else -1]
     for stage_name in STAGES:
         params, m = results[stage_name]
-        peak = peak_gb(params, shipped, m.activation_bytes, 1)
-        fits = max_micro_batch(params, shipped, m.activation_bytes)
+        peak = peak_gb(params, shipped, m.activation_bytes, 1, splits[stage_name])
+        fits = max_micro_batch(params, shipped, m.activation_bytes, splits[stage_name])
         print(f"VERDICT {model} {stage_name}: {shipped.name} predicts {peak:.1f} GB per GPU at micro-batch 1 "
               f"({'fits' if peak <= GPU_GB else 'does NOT fit'} 80 GB); "
               f"largest micro-batch under 80 GB: {fits}; "
@@ -356,8 +393,8 @@ def run_model(model: str, image_hw: tuple[int, int], text_tokens: int) -> dict[s
     joint_params, joint_m = results["joint"]
     out.update({
         "u_params": u, "geometry_tflop": totals["geometry"] / 1e12, "joint_tflop": totals["joint"] / 1e12,
-        "joint_peak_gb": peak_gb(joint_params, shipped, joint_m.activation_bytes, 1),
-        "max_microbatch_80gb": max_micro_batch(joint_params, shipped, joint_m.activation_bytes),
+        "joint_peak_gb": peak_gb(joint_params, shipped, joint_m.activation_bytes, 1, splits["joint"]),
+        "max_microbatch_80gb": max_micro_batch(joint_params, shipped, joint_m.activation_bytes, splits["joint"]),
         "plan_ms_pred": seconds_at_mfu(totals["plan"]) * 1e3,
     })
     return out

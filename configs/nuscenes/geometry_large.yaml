@@ -1,5 +1,5 @@
 # Paper settings (Sec. 4.1, App. B Tab. 6), VLGA-Large on nuScenes, geometry stage: 10 epochs, lr 1e-4,
-# AdamW wd 1e-7, effective batch 128 = 8 GPUs x 1 sample x 16 accumulation, bf16-mixed, FSDP (one sharded unit), EMA 2e-4 / 2000.
+# AdamW wd 1e-7, effective batch 128 = 8 GPUs x 1 sample x 16 accumulation, bf16-mixed, FSDP2 per MoT-layer expert block, EMA 2e-4 / 2000.
 # Use: vlga fit --config configs/geometry_stage.yaml --config configs/nuscenes/geometry_large.yaml
 model:
   policy: ../model/vlga_large.yaml
@@ -9,7 +9,8 @@ checkpoint: {every_n_train_steps: 200}   # last.ckpt every 200 steps, at epoch e
 trainer:
   accelerator: gpu
   devices: 8
-  strategy: {class_path: lightning.pytorch.strategies.FSDPStrategy, init_args: {sharding_strategy: FULL_SHARD, state_dict_type: full}}
+  # FSDP2, one unit per expert block of each MoT layer, frozen rest replicated (vlga.sharding); whole-tensor last.ckpt
+  strategy: {class_path: vlga.training.strategy.ShardedStrategy}
   precision: bf16-mixed
   max_epochs: 10
   accumulate_grad_batches: 16

@@ -10,7 +10,8 @@ checkpoint: {every_n_train_steps: 200}   # last.ckpt every 200 steps, at epoch e
 trainer:
   accelerator: gpu
   devices: 8
-  strategy: {class_path: lightning.pytorch.strategies.FSDPStrategy, init_args: {sharding_strategy: FULL_SHARD, state_dict_type: full}}
+  # FSDP2, one unit per expert block of each MoT layer, frozen rest replicated (vlga.sharding); whole-tensor last.ckpt
+  strategy: {class_path: vlga.training.strategy.ShardedStrategy}
   precision: bf16-mixed
   max_epochs: 30
   accumulate_grad_batches: 16

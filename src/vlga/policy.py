@@ -146,6 +146,10 @@ class VLGAPolicy(nn.Module):
             self._run_phase(rest, batch, prefix, keep_kv=False, result=result)
         return result
 
+    def forward(self, batch: Mapping[str, Any], weights: Mapping[str, float]) -> tuple[Tensor, dict[str, Tensor]]:
+        """The training entry, :meth:`losses`; a module call, so a sharded policy's root unit gathers here."""
+        return self.losses(batch, weights)
+
     def losses(self, batch: Mapping[str, Any], weights: Mapping[str, float]) -> tuple[Tensor, dict[str, Tensor]]:
         """Weighted sum of the active ``<expert>.<loss>`` terms; experts no active loss needs do not run."""
         active = {k: w for k, w in weights.items() if w}

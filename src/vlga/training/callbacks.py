@@ -6,6 +6,8 @@ import lightning.pytorch as pl
 import torch
 from lightning.pytorch.callbacks import Callback
 
+from vlga import ema
+
 
 def expert_parameters(pl_module: pl.LightningModule):
     """(name relative to the experts, parameter), e.g. ``geometry.layers.0.mlp.up_proj.weight``."""
@@ -19,7 +21,8 @@ class EMA(Callback):
     Lightning's WeightAveraging deep-copies the whole module, which would duplicate the frozen VLM and geometry
     backbone (16 GB at 8B); this keeps one shadow tensor per trainable parameter. The momentum ramps linearly
     from 1 (copy) to ``momentum`` over ``warmup_steps`` optimizer steps (paper: 2e-4, 2000). Validation, test
-    and export use the averaged weights.
+    and export use the averaged weights. Under sharding (FSDP2) each shadow is a shard like its parameter and
+    is gathered whole into checkpoints, so a checkpoint's EMA does not depend on the strategy that wrote it.
     """
 
     def __init__(self, momentum: float = 2e-4, warmup_steps: int = 2000):
@@ -35,18 +38,14 @@ class EMA(Callback):
 
     def on_fit_start(self, trainer, pl_module):
         if self.shadow is None:
-            self.shadow = {n: p.detach().clone() for n, p in expert_parameters(pl_module) if p.requires_grad}
+            self.shadow = ema.shadow_of(expert_parameters(pl_module))
         self._last_step = trainer.global_step
 
-    @torch.no_grad()
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
         if trainer.global_step == self._last_step:  # accumulating: no optimizer step yet
             return
         self._last_step = trainer.global_step
-        m = self.momentum_at(trainer.global_step - 1)
-        params = dict(expert_parameters(pl_module))
-        for n, s in self.shadow.items():
-            s.lerp_(params[n].detach(), m)
+        ema.update(self.shadow, dict(expert_parameters(pl_module)), self.momentum_at(trainer.global_step - 1))
 
     def _swap(self, pl_module) -> None:
         shadow = self.shadow if self.shadow is not None else getattr(pl_module, "loaded_ema", None)
@@ -84,7 +83,7 @@ class EMA(Callback):
 
     def on_save_checkpoint(self, trainer, pl_module, checkpoint):
         if self.shadow is not None:
-            checkpoint["vlga_ema"] = {n: t.detach().cpu() for n, t in self.shadow.items()}
+            checkpoint["vlga_ema"] = ema.gathered(self.shadow)
 
     def state_dict(self):
         return {"last_step": self._last_step}
@@ -93,7 +92,6 @@ class EMA(Callback):
         self._last_step = state_dict.get("last_step", -1)
 
     def on_load_checkpoint(self, trainer, pl_module, checkpoint):
-        ema = checkpoint.get("vlga_ema")
-        if ema is not None:
-            device = next(pl_module.parameters()).device
-            self.shadow = {n: t.to(device).clone() for n, t in ema.items()}
+        state = checkpoint.get("vlga_ema")
+        if state is not None:
+            self.shadow = ema.placed(state, dict(expert_parameters(pl_module)))

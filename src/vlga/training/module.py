@@ -10,12 +10,14 @@ from typing import Any
 
 import lightning.pytorch as pl
 import torch
+from torch.distributed.fsdp import FSDPModule
 
 from vlga import weights
 from vlga.atomic import atomic_write_bytes
 from vlga.checkpoints import CheckpointError, external_prefixes, load_weights
 from vlga.config import from_dict
 from vlga.policy import PolicyConfig, VLGAPolicy
+from vlga.sharding import shard_policy
 from vlga.training.callbacks import EMA
 from vlga.training.optim import OptimizerConfig, build_optimizer
 from vlga.training.stage import Stage
@@ -70,6 +72,12 @@ class VLGAModule(pl.LightningModule):
         self.init_from, self.init_strict = init_from, init_strict
         self._base_seed = torch.initial_seed()
 
+    def configure_model(self) -> None:
+        """Under a sharded strategy (ModelParallelStrategy: it sets the device mesh) the FSDP2 plan of
+        :mod:`vlga.sharding` over the data-parallel devices; nothing otherwise."""
+        if self._device_mesh is not None and not isinstance(self.policy, FSDPModule):
+            shard_policy(self.policy, self._device_mesh["data_parallel"])
+
     def configure_callbacks(self) -> list[pl.Callback]:
         """The callbacks every stage shares; one instance per module, so fit, test and resume share its state."""
         return [self.ema]
@@ -97,7 +105,7 @@ class VLGAModule(pl.LightningModule):
         # A step's randomness (flow-matching noise and times) is a function of (seed, step) alone, so a run
         # resumed from any step-level checkpoint draws what the uninterrupted run drew.
         torch.manual_seed(self._base_seed + self.global_step)
-        total, parts = self.policy.losses(batch, self.stage.active)
+        total, parts = self.policy(batch, self.stage.active)
         _check_finite(total, parts, self.global_step)
         bs = batch["images"].shape[0]
         self.log("train/loss", total, prog_bar=True, batch_size=bs)
@@ -106,7 +114,7 @@ class VLGAModule(pl.LightningModule):
         return total
 
     def validation_step(self, batch: dict[str, Any], batch_idx: int) -> None:
-        total, parts = self.policy.losses(batch, self.stage.active)
+        total, parts = self.policy(batch, self.stage.active)
         bs = batch["images"].shape[0]
         self.log("val/loss", total, prog_bar=True, batch_size=bs, sync_dist=True)
         for k, v in parts.items():

@@ -1,0 +1,50 @@
+"""The strategy each VLGA-Large overlay names builds without a GPU and its plan wraps and trains the policy."""
+
+import importlib
+from pathlib import Path
+
+import pytest
+import torch
+import torch.distributed as dist
+import yaml
+from lightning.fabric.strategies.model_parallel import _setup_device_mesh
+from lightning.pytorch.strategies import ModelParallelStrategy
+from torch.distributed.fsdp import FSDPModule
+
+from test_configs import CONFIGS
+from test_sharding import TINY, build, halves
+from vlga.policy import load_policy_config
+from vlga.training.module import VLGAModule
+
+LARGE = sorted(str(p.relative_to(CONFIGS)) for d in ("nuscenes", "bench2drive") for p in (CONFIGS / d).glob("*_large.yaml"))
+
+
+@pytest.fixture
+def world_of_one(tmp_path):
+    dist.init_process_group("gloo", init_method=f"file://{tmp_path}/pg", rank=0, world_size=1)
+    yield
+    dist.destroy_process_group()
+
+
+@pytest.mark.parametrize("overlay", LARGE)
+def test_large_overlay_strategy_builds_and_its_plan_trains_the_policy(overlay, world_of_one):
+    # (tests/test_configs.py validates the whole overlay with the CLI's parser)
+    spec = yaml.safe_load((CONFIGS / overlay).read_text())["trainer"]["strategy"]
+    module_name, _, cls = spec["class_path"].rpartition(".")
+    strategy = getattr(importlib.import_module(module_name), cls)(**spec.get("init_args", {}))
+    assert isinstance(strategy, ModelParallelStrategy)
+    # The mesh the strategy builds on one CPU device; VLGAModule.configure_model applies the plan on it.
+    strategy._data_parallel_size = 1
+    mesh = _setup_device_mesh(strategy._data_parallel_size, strategy._tensor_parallel_size, 1, torch.device("cpu"))
+    _, joint = build()
+    module = VLGAModule(load_policy_config(TINY), joint)
+    module.policy.experts["understanding"].to(torch.bfloat16)
+    module._device_mesh = mesh  # what the strategy hands the module before configure_model
+    module.configure_model()
+    policy = module.policy
+    assert isinstance(policy, FSDPModule) and isinstance(policy.experts["geometry"].layers[0].mlp.down_proj, FSDPModule)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        loss, _ = policy(halves(policy)[0], joint.active)
+    loss.backward()
+    grads = [p.grad for p in policy.parameters() if p.requires_grad]
+    assert all(g is not None for g in grads) and any(bool(g.to_local().abs().sum()) for g in grads)
