@@ -256,8 +256,10 @@ class ShardingPlan:
     shard: bool
     gathered_fraction: float = 0.0
     #: vlga.sharding's FSDP2 plan: one unit per expert block of each MoT layer (``layers_in_flight`` MoT
-    #: layers gathered at once), the trained rest in the root unit (gathered, with its fp32 grads, for the
-    #: whole step), the frozen rest (vision tower, DVGT-2, P's front end) whole on every GPU.
+    #: layers gathered at once), a unit per trained part outside the layers (the pointmap decoder is the
+    #: largest), the frozen rest (vision tower, DVGT-2, P's front end) whole on every GPU. The parts run
+    #: before (projector) or after (decoder) the MoT layers, forward and backward: the larger of the two
+    #: gathers is counted, with its fp32 grads.
     block_units: bool = False
     layers_in_flight: int = 2
 
@@ -276,16 +278,20 @@ class Split:
     blocks: tuple[int, int]
     rest: tuple[int, int]
     num_layers: int
+    largest_part: int  # trainable parameters of the largest unit outside the layers
 
     @staticmethod
     def of(policy: VLGAPolicy) -> Split:
+        from vlga.sharding import trained_parts
+
         counts = {"blocks": [0, 0], "rest": [0, 0]}
         for expert in policy.experts.values():
             in_layers = {id(p) for p in expert.layers.parameters()}
             for p in expert.parameters():
                 counts["blocks" if id(p) in in_layers else "rest"][0 if p.requires_grad else 1] += p.numel()
         layers = max(e.config.num_layers for e in policy.experts.values())
-        return Split(tuple(counts["blocks"]), tuple(counts["rest"]), layers)
+        parts = [sum(p.numel() for p in m.parameters() if p.requires_grad) for m in trained_parts(policy)]
+        return Split(tuple(counts["blocks"]), tuple(counts["rest"]), layers, max(parts, default=0))
 
 
 def state_bytes(params: dict[str, list[int]], plan: ShardingPlan, split: Split | None = None) -> dict[str, float]:
@@ -299,11 +305,10 @@ def state_bytes(params: dict[str, list[int]], plan: ShardingPlan, split: Split |
     if plan.block_units:
         if split is None:
             raise ValueError(f"{plan.name}: the per-block plan needs the layer / rest split")
-        (block_t, block_f), (rest_t, rest_f) = split.blocks, split.rest
+        (block_t, block_f), (_, rest_f) = split.blocks, split.rest
         out["frozen weights (bf16)"] = 2 * block_f / div + 2 * rest_f
-        out["FSDP root unit (rest, gathered)"] = 8 * rest_t * (1 - 1 / div)
-        out["FSDP gathered layers"] = (plan.layers_in_flight / split.num_layers) * (2 * block_f + 8 * block_t) \
-            * (1 - 1 / div)
+        layers = (plan.layers_in_flight / split.num_layers) * (2 * block_f + 8 * block_t)
+        out["FSDP gathered units"] = max(layers, 8 * split.largest_part) * (1 - 1 / div)
     elif plan.shard:  # a gathered unit holds its full weights and, in backward, its full fp32 grads
         out["FSDP gathered unit"] = plan.gathered_fraction * (2 * frozen + 8 * trainable) * (1 - 1 / div)
     else:

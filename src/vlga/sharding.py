@@ -9,16 +9,19 @@ A group per expert block, not per MoT layer, because the frozen experts of a lay
 prefix phase to the trained phase, i.e. every layer at once. All of layer i's blocks are gathered together
 only while its joint attention runs, which is the peak a per-layer unit has as well.
 
-Frozen parameters outside the layers (vision tower, DVGT-2, perception front end) stay whole on every rank
-(``ignored_params``): no all-gather, no gradient, no optimizer state. Trained parameters outside the layers
-(projector, pointmap decoder, action heads) are sharded in the root unit, whose forward is the policy's.
+Each trained part outside the layers that an expert calls as a module (projector, pointmap decoder, action
+tokens and head, final norms) is a unit of its own, so the 1 B-parameter pointmap decoder of VLGA-Large is
+not held gathered through the whole step. Frozen parameters outside the layers (vision tower, DVGT-2,
+perception front end) stay whole on every rank (``ignored_params``): no all-gather, no gradient, no optimizer
+state. What is left (parameters an expert holds itself, e.g. view embeddings) is in the root unit, whose
+forward is the policy's.
 """
 
 from __future__ import annotations
 
 from torch import nn
 from torch.distributed.device_mesh import DeviceMesh
-from torch.distributed.fsdp import MixedPrecisionPolicy, fully_shard
+from torch.distributed.fsdp import fully_shard
 
 from vlga.policy import VLGAPolicy
 
@@ -31,16 +34,23 @@ def block_modules(layer: nn.Module) -> list[nn.Module]:
     return leaves
 
 
-def shard_policy(policy: VLGAPolicy, mesh: DeviceMesh, mp_policy: MixedPrecisionPolicy | None = None,
-                 reshard_after_forward: bool = True) -> VLGAPolicy:
-    """Apply the plan in place (bottom-up, as FSDP2 requires); returns ``policy``."""
-    mp_policy = mp_policy or MixedPrecisionPolicy()
-    in_blocks: set[nn.Parameter] = set()
-    for expert in policy.experts.values():
-        for layer in expert.layers:
-            modules = block_modules(layer)
-            fully_shard(modules, mesh=mesh, mp_policy=mp_policy, reshard_after_forward=reshard_after_forward)
-            in_blocks.update(p for m in modules for p in m.parameters())
-    replicated = {p for p in policy.parameters() if not p.requires_grad and p not in in_blocks}
-    fully_shard(policy, mesh=mesh, mp_policy=mp_policy, ignored_params=replicated)
+def trained_parts(policy: VLGAPolicy) -> list[nn.Module]:
+    """Each expert's direct submodules other than its layers that hold trainable parameters."""
+    return [child for expert in policy.experts.values() for child in expert.children()
+            if child is not expert.layers and any(p.requires_grad for p in child.parameters())]
+
+
+def shard_policy(policy: VLGAPolicy, mesh: DeviceMesh) -> VLGAPolicy:
+    """Apply the plan in place (bottom-up, as FSDP2 requires) over the 1-D data-parallel ``mesh``; returns
+    ``policy``. No FSDP mixed-precision casts: each parameter is gathered in its stored dtype, and the trainer's
+    bf16 autocast does the compute casts as it does unsharded, so a sharded step computes what one process does."""
+    blocks = [block_modules(layer) for expert in policy.experts.values() for layer in expert.layers]
+    in_blocks = {id(p) for modules in blocks for m in modules for p in m.parameters()}
+    # Chosen before sharding: fully_shard replaces each parameter it manages with a new (DTensor) one.
+    replicated = {p for p in policy.parameters() if not p.requires_grad and id(p) not in in_blocks}
+    for modules in blocks:
+        fully_shard(modules, mesh=mesh)
+    for part in trained_parts(policy):
+        fully_shard(part, mesh=mesh, ignored_params=replicated)
+    fully_shard(policy, mesh=mesh, ignored_params=replicated)
     return policy

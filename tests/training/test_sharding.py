@@ -36,9 +36,12 @@ FULL = StateDictOptions(full_state_dict=True, cpu_offload=True)
 
 
 def build() -> tuple[VLGAPolicy, Stage]:
-    """The tiny joint-stage policy, U in bfloat16 as its published-weights loader leaves it."""
+    """The tiny joint-stage policy, U in bfloat16 as its published-weights loader leaves it, every expert
+    checkpointing its layers as the paper-size configs do (recomputation runs inside the sharded units)."""
     torch.manual_seed(1)
     policy = VLGAPolicy(load_policy_config(TINY))
+    for expert in policy.experts.values():
+        expert.config.gradient_checkpointing = True
     stage = Stage({"action.flow": 1.0, "geometry.pointmap": 0.1}, ["geometry.*", "action.*"])
     stage.apply(policy)
     policy.experts["understanding"].to(torch.bfloat16)

@@ -42,7 +42,8 @@ def test_large_overlay_strategy_builds_and_its_plan_trains_the_policy(overlay, w
     module._device_mesh = mesh  # what the strategy hands the module before configure_model
     module.configure_model()
     policy = module.policy
-    assert isinstance(policy, FSDPModule) and isinstance(policy.experts["geometry"].layers[0].mlp.down_proj, FSDPModule)
+    geometry = policy.experts["geometry"]
+    assert all(isinstance(m, FSDPModule) for m in (policy, geometry.layers[0].mlp.down_proj, geometry.pointmap_decoder))
     with torch.autocast("cpu", dtype=torch.bfloat16):
         loss, _ = policy(halves(policy)[0], joint.active)
     loss.backward()
