@@ -146,6 +146,15 @@ class VLGAPolicy(nn.Module):
             self._run_phase(rest, batch, prefix, keep_kv=False, result=result)
         return result
 
+    def train(self, mode: bool = True) -> VLGAPolicy:
+        """Experts none of whose parameters train stay in eval mode, as at inference: frozen U and P keep their
+        dropout off and their norms' running statistics fixed while G and A train on their outputs."""
+        super().train(mode)
+        for expert in self.experts.values():
+            if expert.is_frozen():
+                expert.eval()
+        return self
+
     def forward(self, batch: Mapping[str, Any], weights: Mapping[str, float]) -> tuple[Tensor, dict[str, Tensor]]:
         """The training entry, :meth:`losses`; a module call, so a sharded policy's root unit gathers here."""
         return self.losses(batch, weights)

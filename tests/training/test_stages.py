@@ -26,6 +26,7 @@ def test_stage_trains_exactly_what_its_yaml_says(workdir, stage):
                     run=False)
     module = cli.model
     before = {n: p.detach().clone() for n, p in module.policy.experts.named_parameters()}
+    buffers = {n: b.clone() for n, b in module.policy.experts.named_buffers()}
     cli.trainer.fit(module, cli.datamodule)
 
     patterns, frozen = freezing_patterns(stage)
@@ -37,6 +38,11 @@ def test_stage_trains_exactly_what_its_yaml_says(workdir, stage):
         if name not in should_train:
             assert torch.equal(after[name], old), f"{stage}: frozen {name} changed"
             assert not after[name].requires_grad
+    # A frozen expert runs as at inference: no dropout, and its norms' running statistics do not move.
+    for expert, module_ in module.policy.experts.items():
+        if not any(n.startswith(f"{expert}.") for n in should_train):
+            moved = [n for n, b in module_.named_buffers(prefix=expert) if not torch.equal(b, buffers[n])]
+            assert not moved and not module_.training, f"{stage}: frozen {expert} trained its buffers {moved[:3]}"
     # Every trainable parameter must receive a gradient (DDP stalls on a trainable parameter without one).
     unchanged = sorted(n for n in should_train if torch.equal(after[n], before[n]))
     assert not unchanged, f"{stage}: trainable but never updated: {unchanged[:5]} ({len(unchanged)} in all)"

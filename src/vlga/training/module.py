@@ -110,6 +110,9 @@ class VLGAModule(pl.LightningModule):
     # --- training -----------------------------------------------------------------------------------
     def on_fit_start(self) -> None:
         self._base_seed = torch.initial_seed()  # what seed_everything set, before any step reseeds
+        # Lightning keeps the modes modules have (and restores them around validation): set the stage's here,
+        # frozen experts in eval mode (VLGAPolicy.train).
+        self.policy.train()
 
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> torch.Tensor:
         # A step's randomness (flow-matching noise and times) is a function of (seed, step) alone, so a run
