@@ -43,7 +43,7 @@ def test_gnss_and_compass_locate_the_lidar_as_the_agent_reads_them():
     world = SimWorld(route)
     yaw = 0.7
     world.ego = VehicleState(12.0, -3.0, yaw, 5.0, accel_mps2=1.0, lateral_accel_mps2=2.0, yaw_rate_rps=0.4)
-    data = SensorSuite(sensor_specs(RIGS["synth"], cameras=False)).read(world)
+    data = SensorSuite(sensor_specs(RIGS["synth"], cameras=False), gnss_noise_std_deg=0.0).read(world)
     frame = read_sensors(data, (8, 8), 0, cameras=())
     geo = GeoReference.from_pair(0.0, 0.0, *GEO_REFERENCE.to_gnss(0.0, 0.0))
     lidar_world = (ego_pose(world) @ lidar_to_ego())[:2, 3]  # the synthetic LIDAR_TOP origin
@@ -81,3 +81,42 @@ def test_unsupported_or_tilted_sensors_fail_with_their_name():
         SensorSuite([{"type": "sensor.speedometer", "id": "S"}, {"type": "sensor.speedometer", "id": "S"}])
     assert math.isfinite(SensorSuite([{"type": "sensor.speedometer", "id": "S"}]).read(
         SimWorld(make_route(0, 0, 3)))["S"][1]["speed"])
+
+
+def _gnss_fixes(suite: SensorSuite, world: SimWorld, n: int) -> np.ndarray:
+    sensor = next(s for s in suite.sensors if s.type == "sensor.other.gnss")
+    return np.stack([suite.read_one(sensor, world) for _ in range(n)])
+
+
+def test_gnss_noise_has_the_harness_sigma_in_degrees_and_in_metres():
+    route = make_route(KINDS.index("curve_left"), seed=0, keyframes=20)
+    world = SimWorld(route)
+    specs = sensor_specs(RIGS["synth"], cameras=False)
+    exact = _gnss_fixes(SensorSuite(specs, gnss_noise_std_deg=0.0), world, 1)[0]
+    fixes = _gnss_fixes(SensorSuite(specs, seed=3), world, 4000)  # the default: the leaderboard's 5e-6 deg
+    error = fixes - exact
+    # σ of a 4000-draw sample is within 1.1 % (1 s.e.) of the truth; 4 s.e. either way.
+    np.testing.assert_allclose(error.std(axis=0), 5e-6, rtol=0.045)
+    assert np.all(np.abs(error.mean(axis=0)) < 4 * 5e-6 / math.sqrt(4000))  # unbiased
+    assert abs(np.corrcoef(error[:, 0], error[:, 1])[0, 1]) < 4 / math.sqrt(4000)  # lat, lon independent
+    # In metres, through the agent's own GNSS -> world conversion: ~0.557 m north-south (CARLA y), and
+    # 0.557 cos(42 deg) = 0.414 m east-west (CARLA x) at the world's geo-reference.
+    geo = GeoReference.from_pair(0.0, 0.0, *GEO_REFERENCE.to_gnss(0.0, 0.0))
+    metres = np.stack([geo.to_xy(lat, lon) for lat, lon, _ in fixes]) - geo.to_xy(exact[0], exact[1])
+    north_m = math.radians(5e-6) * 6378137.0
+    east_m = north_m * math.cos(math.radians(42.0))
+    np.testing.assert_allclose(metres.std(axis=0), [east_m, north_m], rtol=0.045)
+
+
+def test_gnss_noise_is_deterministic_per_seed_and_off_at_zero():
+    route = make_route(KINDS.index("stop"), seed=0, keyframes=20)
+    world = SimWorld(route)
+    specs = sensor_specs(RIGS["synth"], cameras=False)
+    a, b = (_gnss_fixes(SensorSuite(specs, seed=7), world, 5) for _ in range(2))
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, _gnss_fixes(SensorSuite(specs, seed=8), world, 5))
+    exact = _gnss_fixes(SensorSuite(specs, gnss_noise_std_deg=0.0, seed=7), world, 2)
+    np.testing.assert_array_equal(exact[0], exact[1])
+    assert np.abs(a - exact[0]).max() > 1e-7
+    with pytest.raises(ValueError, match="gnss_noise_std_deg"):
+        SensorSuite(specs, gnss_noise_std_deg=-1e-6)

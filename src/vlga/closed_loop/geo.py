@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-EARTH_RADIUS_M = 6378137.0
+from vlga.conventions.gnss import EARTH_RADIUS_M
+
 _FIXED_POINT_ITERATIONS = 20
 
 

@@ -14,8 +14,9 @@ from enum import IntEnum
 import numpy as np
 
 from vlga.closed_loop.geo import GeoReference
+from vlga.conventions.gnss import DEFAULT_LAT_REF_DEG
 
-GEO_REFERENCE = GeoReference(lat_ref=42.0, lon_ref=2.0)
+GEO_REFERENCE = GeoReference(lat_ref=DEFAULT_LAT_REF_DEG, lon_ref=2.0)
 GRAVITY_MPS2 = 9.81
 
 

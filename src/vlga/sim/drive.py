@@ -2,7 +2,8 @@
 
 Per route, like the CARLA leaderboard: the agent is built with ``(host, port)``, given the route with
 ``set_global_plan`` (thinned as the leaderboard's ``AutonomousAgent`` base thins it), set up with its config
-path, asked for ``sensors()``, then ticked at 20 Hz: sensors are rendered at the ego's current pose,
+path, asked for ``sensors()``, then ticked at 20 Hz: sensors are rendered at the ego's current pose (GNSS
+with the leaderboard's noise unless ``--gnss-noise-deg 0``; seeded per route, like the agent's torch RNG),
 ``run_step(input_data, timestamp)`` returns a control, the world advances, the criteria update; finally
 ``destroy()``. An agent with a ``use_world(world)`` method (the privileged expert) also gets the world.
 Writes ``OUT/results.json`` (the leaderboard's schema, rewritten after every route),
@@ -33,7 +34,7 @@ from vlga.sim.criteria import MAX_TICKS, RouteCriteria
 from vlga.sim.expert import PrivilegedExpert
 from vlga.sim.results import latency_ms, results, route_record, write_json
 from vlga.sim.routes import SimRoute, global_plan, make_route, plan_sample_ids
-from vlga.sim.sensors import SensorSuite
+from vlga.sim.sensors import GNSS_NOISE_STD_DEG, SensorSuite
 from vlga.sim.vehicle import VehicleParams
 from vlga.sim.video import RouteVideo
 from vlga.sim.world import SimWorld
@@ -74,18 +75,20 @@ def _metric_frame(world: SimWorld) -> dict[str, list[float]]:
 
 
 def run_route(index: int, route: SimRoute, spec: AgentSpec, out: Path | None = None, video: bool = False,
-              vehicle: VehicleParams = VehicleParams(), max_ticks: int = MAX_TICKS
+              vehicle: VehicleParams = VehicleParams(), max_ticks: int = MAX_TICKS,
+              gnss_noise_std_deg: float = GNSS_NOISE_STD_DEG
               ) -> tuple[dict[str, Any], list[float], list[dict]]:
     """Drive one route -> (its leaderboard record, per-tick ``run_step`` seconds, the agent's sensors).
     A route still running after ``max_ticks`` fails with Bench2Drive's "TickRuntime"."""
-    torch.manual_seed(route.seed * 100_003 + route.index)
+    route_seed = route.seed * 100_003 + route.index
+    torch.manual_seed(route_seed)
     agent = spec.factory("localhost", 2000)
     gps, world_plan = global_plan(route)
     keep = plan_sample_ids(route.xy, route.options)
     agent.set_global_plan([gps[i] for i in keep], [world_plan[i] for i in keep])
     agent.setup(spec.config)
     sensors = agent.sensors()
-    suite = SensorSuite(sensors)
+    suite = SensorSuite(sensors, gnss_noise_std_deg, seed=route_seed)
     world = SimWorld(route, vehicle)
     if hasattr(agent, "use_world"):
         agent.use_world(world)
@@ -129,7 +132,8 @@ def run_route(index: int, route: SimRoute, spec: AgentSpec, out: Path | None = N
 
 
 def drive(agent: str, routes: int, seed: int, keyframes: int, out: Path, video: bool = False,
-          progress: bool = True, max_ticks: int = MAX_TICKS) -> dict[str, Any]:
+          progress: bool = True, max_ticks: int = MAX_TICKS,
+          gnss_noise_std_deg: float = GNSS_NOISE_STD_DEG) -> dict[str, Any]:
     """Run ``routes`` routes of seed ``seed``; writes and returns the results (leaderboard schema)."""
     spec = agent_spec(agent)
     target = out / "results.json"
@@ -139,7 +143,7 @@ def drive(agent: str, routes: int, seed: int, keyframes: int, out: Path, video: 
     bar = tqdm(range(routes), desc=f"vlga drive {spec.name}", unit="route", disable=not progress)
     for index in bar:
         record, ticks, sensors = run_route(index, make_route(index, seed, keyframes), spec, out, video,
-                                           max_ticks=max_ticks)
+                                           max_ticks=max_ticks, gnss_noise_std_deg=gnss_noise_std_deg)
         records.append(record)
         all_ticks += ticks
         data = results(records, routes, sensors, all_ticks)
@@ -185,10 +189,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--video", action="store_true", help="write an MP4 per route")
     p.add_argument("--max-ticks", type=int, default=MAX_TICKS,
                    help=f"stop a route after this many 20 Hz ticks (Bench2Drive: {MAX_TICKS})")
+    p.add_argument("--gnss-noise-deg", type=float, default=GNSS_NOISE_STD_DEG,
+                   help=f"GNSS noise σ on latitude / longitude / altitude (the leaderboard's: "
+                   f"{GNSS_NOISE_STD_DEG}; 0 gives exact fixes)")
     args = p.parse_args(argv)
     if args.routes < 1 or args.max_ticks < 1:
         raise ValueError(f"--routes and --max-ticks must be at least 1, got {args.routes} and {args.max_ticks}")
-    data = drive(args.agent, args.routes, args.seed, args.keyframes, args.out, args.video, max_ticks=args.max_ticks)
+    if args.gnss_noise_deg < 0:
+        raise ValueError(f"--gnss-noise-deg must be at least 0, got {args.gnss_noise_deg}")
+    data = drive(args.agent, args.routes, args.seed, args.keyframes, args.out, args.video, max_ticks=args.max_ticks,
+                 gnss_noise_std_deg=args.gnss_noise_deg)
     print(summary(data))
     print(f"wrote {args.out / 'results.json'}; score it with: vlga b2d-score {args.out / 'results.json'} "
           f"--total-routes {args.routes} --metric-dir {args.out}")

@@ -3,9 +3,12 @@
 ``{id: (frame, data)}`` with CARLA's payloads: cameras BGRA uint8 (H, W, 4); LiDAR float32 (N, 4) x, y, z,
 intensity in the sensor's CARLA frame (x forward, y right, z up); GNSS float64 [lat, lon, alt]; IMU float64
 [accelerometer xyz (gravity included), gyroscope xyz (rad/s), compass (rad)]; speedometer
-``{"speed": m/s}``. Mounts are CARLA ego-frame offsets from the simulated vehicle's reference point, its
-rear axle; the IMU and speedometer report the vehicle's motion on its own axes. Cameras are drawn by the synthetic data's renderer at the ego's current pose; every sensor
-reports every tick. Roll and pitch must be 0 (the world is flat).
+``{"speed": m/s}``. GNSS is perturbed as the leaderboard's sensor setup perturbs it (σ
+`vlga.conventions.gnss.GNSS_NOISE_STD_DEG` on latitude, longitude and altitude, no bias: about 0.56 m
+north-south and 0.41 m east-west at the world's 42 N geo-reference), drawn from a generator seeded per route;
+the other sensors are exact, as there. Mounts are CARLA ego-frame offsets from the simulated vehicle's
+reference point, its rear axle; the IMU and speedometer report the vehicle's motion on its own axes. Cameras
+are drawn by the synthetic data's renderer at the ego's current pose; every sensor reports every tick. Roll and pitch must be 0 (the world is flat).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from vlga.conventions.gnss import GNSS_NOISE_STD_DEG
 from vlga.data.bench2drive.frames import STD_CAM_TO_UE_CAM
 from vlga.data.bench2drive.rig import CameraSpec, Mount
 from vlga.data.geometry import make_pose, yaw_to_quat
@@ -96,11 +100,17 @@ def _lidar_rays(spec: dict[str, Any]) -> np.ndarray:
 
 
 class SensorSuite:
-    """Renders ``specs`` (an agent's ``sensors()``) from ``world`` every tick."""
+    """Renders ``specs`` (an agent's ``sensors()``) from ``world`` every tick; GNSS noise of
+    ``gnss_noise_std_deg`` (0: exact fixes) from a generator seeded with ``seed``."""
 
-    def __init__(self, specs: list[dict[str, Any]]) -> None:
+    def __init__(self, specs: list[dict[str, Any]], gnss_noise_std_deg: float = GNSS_NOISE_STD_DEG,
+                 seed: int = 0) -> None:
+        if gnss_noise_std_deg < 0.0:
+            raise ValueError(f"gnss_noise_std_deg must be >= 0, got {gnss_noise_std_deg}")
         self.sensors = parse_sensors(specs)
         self._rays = {s.id: _lidar_rays(s.spec) for s in self.sensors if s.type == LIDAR}
+        self.gnss_noise_std_deg = gnss_noise_std_deg
+        self._rng = np.random.default_rng(seed)
 
     def read(self, world: SimWorld) -> dict[str, tuple[int, Any]]:
         """``input_data`` of the current tick."""
@@ -119,7 +129,10 @@ class SensorSuite:
             return np.concatenate([rgb[:, :, ::-1], np.full((*hw, 1), 255, np.uint8)], axis=2)
         if sensor.type == GNSS:
             fix = gnss(pose[:2, 3], float(pose[2, 3]))
-            return np.array([fix["lat"], fix["lon"], fix["z"]])
+            exact = np.array([fix["lat"], fix["lon"], fix["z"]])
+            if not self.gnss_noise_std_deg:
+                return exact
+            return exact + self._rng.normal(0.0, self.gnss_noise_std_deg, 3)
         if sensor.type == IMU:
             e = world.ego
             # CARLA axes: y right, so the leftward lateral acceleration and CCW yaw rate change sign.
