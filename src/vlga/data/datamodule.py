@@ -32,13 +32,14 @@ class NuScenesDataModule(SampleDataModule):
         val_split: str = "val",
         cache_dir: str | None = None,
         shuffle_seed: int = 0,
+        past_gnss_noise_deg: float = 0.0,
     ) -> None:
         """``root=None`` selects the embedded demo set (generated on first use; ``version`` is then ignored).
 
         ``image_size`` is (H, W); ``cache_dir`` defaults to ``$VLGA_CACHE`` or ``~/.cache/vlga``.
         """
         super().__init__(batch_size, num_workers, persistent_workers, pin_memory, train_split, val_split,
-                         shuffle_seed)
+                         shuffle_seed, past_gnss_noise_deg)
         self.save_hyperparameters()
         self.root, self.version = root, version
         self.prepared_dir = prepared_dir

@@ -10,6 +10,7 @@ from torchdata.stateful_dataloader import StatefulDataLoader
 
 from vlga.data.action_stats import action_stats
 from vlga.data.collate import BatchTransform, Collate, SampleTransform
+from vlga.data.past_noise import PastGnssNoise
 from vlga.data.sample_dataset import SampleDataset
 from vlga.data.sampler import EpochShuffleSampler
 from vlga.data.source import SampleSource
@@ -22,6 +23,9 @@ class SampleDataModule(L.LightningDataModule, ABC):
     ``transforms`` (set before the loaders are built) run on every item in the loader workers before
     collation, in order; ``processor`` (the policy's, set by VLGAModule.setup) on each collated batch there.
     ``shuffle_seed``: training order is a function of (seed, epoch) only, so resumed runs match.
+    ``past_gnss_noise_deg`` > 0 adds, in the train loader only, the noise a past built from GNSS fixes with
+    that σ per latitude / longitude carries (`vlga.data.past_noise.PastGnssNoise`, seeded by ``shuffle_seed``;
+    the leaderboard's σ is 5e-6); validation keeps the exact past.
     """
 
     def __init__(
@@ -33,14 +37,19 @@ class SampleDataModule(L.LightningDataModule, ABC):
         train_split: str,
         val_split: str,
         shuffle_seed: int,
+        past_gnss_noise_deg: float = 0.0,
     ) -> None:
         super().__init__()
+        if past_gnss_noise_deg < 0.0:
+            raise ValueError(f"data.past_gnss_noise_deg must be >= 0, got {past_gnss_noise_deg}")
         self.batch_size, self.num_workers = batch_size, num_workers
         self.persistent_workers = persistent_workers and num_workers > 0
         self.pin_memory = pin_memory
         self.train_split, self.val_split = train_split, val_split
         self.shuffle_seed = shuffle_seed
         self.transforms: list[SampleTransform] = []
+        self.train_transforms: list[SampleTransform] = (
+            [PastGnssNoise(past_gnss_noise_deg, seed=shuffle_seed)] if past_gnss_noise_deg else [])
         self.processor: BatchTransform | None = None
         self.datasets: dict[str, SampleDataset] = {}
 
@@ -66,6 +75,7 @@ class SampleDataModule(L.LightningDataModule, ABC):
         """The one loader: stateful, so Lightning's step-level checkpoints hold how far into the epoch the
         loader got and a resumed run continues with the next batch, not the epoch's first."""
         dataset = self._dataset(split)
+        transforms = self.transforms + (self.train_transforms if shuffle else [])  # shuffle: the train loader
         return StatefulDataLoader(
             dataset,
             batch_size=self.batch_size,
@@ -73,7 +83,7 @@ class SampleDataModule(L.LightningDataModule, ABC):
             num_workers=self.num_workers,
             persistent_workers=self.persistent_workers,
             pin_memory=self.pin_memory,
-            collate_fn=Collate(tuple(self.transforms), self.processor),
+            collate_fn=Collate(tuple(transforms), self.processor),
             drop_last=shuffle,
         )
 

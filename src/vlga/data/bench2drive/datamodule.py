@@ -20,9 +20,10 @@ class Bench2DriveDataModule(SampleDataModule):
                  lidar_sweeps: int = 0, max_box_distance_m: float = 75.0, sample_stride: int = 1,
                  frame_rate_hz: float = 10.0, batch_size: int = 1, num_workers: int = 0,
                  persistent_workers: bool = False, pin_memory: bool = False, train_split: str = "train",
-                 val_split: str = "val", shuffle_seed: int = 0, box_visibility: bool = True) -> None:
+                 val_split: str = "val", shuffle_seed: int = 0, box_visibility: bool = True,
+                 past_gnss_noise_deg: float = 0.0) -> None:
         super().__init__(batch_size, num_workers, persistent_workers, pin_memory, train_split, val_split,
-                         shuffle_seed)
+                         shuffle_seed, past_gnss_noise_deg)
         self.save_hyperparameters()
         self.root = root
         self.dataset_args = dict(image_size=tuple(image_size), split_file=split_file,
