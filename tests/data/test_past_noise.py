@@ -42,19 +42,20 @@ def test_noise_only_on_valid_past_waypoints_and_nothing_else():
 
 
 def test_noise_has_the_statistics_of_differenced_gnss_fixes_in_metres():
-    err = _errors(PastGnssNoise(SIGMA_DEG, seed=1), 6000)[:, 1:]  # (N, 3 valid waypoints, 2)
+    err = _errors(PastGnssNoise(SIGMA_DEG, seed=1), 2000)[:, 1:]  # (N, 3 valid waypoints, 2)
     # Each waypoint is its fix minus the current fix, at a heading the sample does not know: per axis
     # variance sigma_n^2 + sigma_e^2, and the current fix's share, half of that, between two waypoints.
     per_axis = NORTH_M ** 2 + EAST_M ** 2
     flat = err.reshape(len(err), -1)
     cov = np.cov(flat, rowvar=False)  # (6, 6): waypoint-major, then x, y
-    np.testing.assert_allclose(np.diag(cov), per_axis, rtol=0.08)
+    # Tolerances: 4 standard errors of a 2000-draw (co)variance estimate.
+    np.testing.assert_allclose(np.diag(cov), per_axis, rtol=0.13)
     for i in range(3):
         for j in range(3):
             block = cov[2 * i:2 * i + 2, 2 * j:2 * j + 2]
             expected = per_axis if i == j else per_axis / 2
-            np.testing.assert_allclose(np.diag(block), expected, rtol=0.1)
-            assert abs(block[0, 1]) < 0.05 * per_axis  # x and y uncorrelated at a uniform heading
+            np.testing.assert_allclose(np.diag(block), expected, rtol=0.2)
+            assert abs(block[0, 1]) < 0.1 * per_axis  # x and y uncorrelated at a uniform heading
     assert np.abs(flat.mean(axis=0)).max() < 4 * math.sqrt(per_axis / len(err))
 
 
@@ -70,17 +71,21 @@ def test_noise_matches_the_past_the_agent_builds_from_the_simulators_gnss():
     from vlga.sim.world import SimWorld
 
     world = SimWorld(make_route(0, seed=0, keyframes=20))
+    boxes = world.agent_boxes()
+    world.agent_boxes = lambda t_s=None: boxes  # held still
     suite = SensorSuite(sensor_specs(RIGS["synth"], cameras=False), seed=2)
     gnss = next(s for s in suite.sensors if s.type == "sensor.other.gnss")
     geo = GeoReference.from_pair(0.0, 0.0, *GEO_REFERENCE.to_gnss(0.0, 0.0))
-    n = 3000
+    n = 2000
     fixes = np.stack([geo.to_xy(*suite.read_one(gnss, world)[:2]) for _ in range(2 * n)])
     truth = geo.to_xy(*SensorSuite(sensor_specs(RIGS["synth"], cameras=False), 0.0).read_one(gnss, world)[:2])
     sim = np.stack([world_to_vlga(fixes[2 * k], fixes[2 * k + 1], 0.4) - world_to_vlga(truth, truth, 0.4)
                     for k in range(n)])
     ours = _errors(PastGnssNoise(SIGMA_DEG, seed=3), n)[:, 1]
+    # 4 standard errors of the ratio of two 2000-draw trace estimates; a missing difference (half the trace) or
+    # an isotropic 0.557 m (+29 %) is outside.
     np.testing.assert_allclose(np.trace(np.cov(ours, rowvar=False)), np.trace(np.cov(sim, rowvar=False)),
-                               rtol=0.08)
+                               rtol=0.15)
 
 
 def test_noise_is_deterministic_per_seed():

@@ -84,7 +84,10 @@ def test_unsupported_or_tilted_sensors_fail_with_their_name():
 
 
 def _gnss_fixes(suite: SensorSuite, world: SimWorld, n: int) -> np.ndarray:
+    """``n`` GNSS readings of a world held still (its agents' boxes computed once)."""
     sensor = next(s for s in suite.sensors if s.type == "sensor.other.gnss")
+    boxes = world.agent_boxes()
+    world.agent_boxes = lambda t_s=None: boxes
     return np.stack([suite.read_one(sensor, world) for _ in range(n)])
 
 
