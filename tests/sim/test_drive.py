@@ -99,7 +99,7 @@ def tiny_agent_config(tmp_path_factory):
     export_safetensors(VLGAPolicy(load_policy_config(str(CONFIGS / "model/tiny.yaml"))), root / "tiny.safetensors")
     path = root / "agent.yaml"
     path.write_text(f"checkpoint: tiny.safetensors\nplanner_config: {CONFIGS / 'model/tiny.yaml'}\nrig: synth\n"
-                    "image_size: [96, 192]\njpeg_quality: 90\ndevice: cpu\ndtype: bfloat16\n")
+                    "image_size: [96, 192]\njpeg_quality: 90\ndevice: cpu\ndtype: float32\n")
     return path
 
 
