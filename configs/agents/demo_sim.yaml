@@ -6,5 +6,5 @@ rig: synth
 image_size: [96, 192]
 jpeg_quality: 90
 ego_status_source: sensors
-dtype: float32                # bfloat16 plans ~25 % slower on a CPU without native bf16 (measured)
+dtype: float32                # bfloat16 autocast plans about 2x slower on a CPU without native bf16 (measured)
 device: cpu
