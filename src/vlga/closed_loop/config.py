@@ -28,8 +28,10 @@ from vlga.config import ConfigError, from_dict
 #: passed to the planner, which ignores the status or uses its own prediction.
 EGO_STATUS_SOURCES = ("sensors", "none", "predicted")
 DTYPES = ("bfloat16", "float32")
-#: Where the past waypoints come from: ``gnss`` fixes (the harness adds noise, training had none) or
-#: ``dead_reckoning`` from the speedometer and compass (`vlga.closed_loop.ego_history.DeadReckoning`).
+#: Where the past waypoints come from: ``dead_reckoning`` from the speedometer and compass, which the harness
+#: does not perturb (`vlga.closed_loop.ego_history.DeadReckoning`; the default), or ``gnss`` fixes, which carry
+#: the harness's noise (≈ 0.7 m per axis on each past waypoint) unless the policy trained with it
+#: (`data.past_gnss_noise_deg`). benchmarks/RESULTS.md has the closed-loop comparison.
 PAST_SOURCES = ("gnss", "dead_reckoning")
 
 
@@ -49,7 +51,7 @@ class AgentConfig:
     jpeg_quality: int = 20
     route_min_distance_m: float = 4.0
     route_max_distance_m: float = 50.0
-    past_source: str = "gnss"
+    past_source: str = "dead_reckoning"
     #: Where ``<save name>/metric_info.json`` goes; None reads ``$SAVE_PATH`` (the zoo agents' variable),
     #: and with neither it is not written.
     metric_dir: str | None = None
