@@ -59,9 +59,13 @@ def test_cached_plan_equals_full_recompute(policy, demo_batch):
 
 
 def test_bf16_autocast_runs_the_whole_policy(policy, demo_batch):
+    # frozen U and P stored in bf16, as their published weights load, next to fp32 G and A, training
+    for name in ("understanding", "perception"):
+        policy.experts[name].to(torch.bfloat16)
+    policy.train()
     with torch.autocast("cpu", dtype=torch.bfloat16):
         loss, _ = policy.losses(demo_batch, {"geometry.pointmap": 1.0, "action.flow": 1.0})
-        traj = policy.plan(demo_batch)["trajectory"]
+        traj = policy.eval().plan(demo_batch)["trajectory"]
     assert torch.isfinite(loss) and torch.isfinite(traj).all() and traj.shape == (2, 6, 2)
 
 
