@@ -20,7 +20,8 @@ AGENTS = sorted(str(p.relative_to(CONFIGS)) for p in (CONFIGS / "agents").glob("
 
 def test_every_yaml_is_covered():
     covered = set(STAGES) | {f"model/{m}" for m in MODELS} | set(OVERLAYS) | set(AGENTS)
-    covered |= {"from_baseline.yaml", "data/demo.yaml", "data/nuscenes.yaml", "data/bench2drive.yaml"}
+    covered |= {"from_baseline.yaml", "data/demo.yaml", "data/nuscenes.yaml", "data/bench2drive.yaml",
+                "gnss_noise.yaml"}
     every = {str(p.relative_to(CONFIGS)) for p in CONFIGS.rglob("*.yaml")}
     assert every <= covered, f"configs without a validating test: {sorted(every - covered)}"
 
@@ -68,6 +69,14 @@ def test_overlay_validates_on_its_stage(overlay):
         if overlay.startswith(("nuscenes", "bench2drive")) else "joint_stage.yaml"
     assert "configs/" + stage in text or overlay.startswith("ablation"), f"{overlay} should name its stage"
     parse_only(["--config", str(CONFIGS / stage), "--config", str(CONFIGS / overlay)])
+
+
+def test_gnss_noise_overlay_trains_the_joint_stage_with_the_harness_sigma():
+    from vlga.conventions.gnss import GNSS_NOISE_STD_DEG
+
+    cfg = parse_only(["--config", str(CONFIGS / "joint_stage.yaml"), "--config", str(CONFIGS / "gnss_noise.yaml")])
+    assert cfg.data.init_args.past_gnss_noise_deg == GNSS_NOISE_STD_DEG
+    assert cfg.trainer.logger.init_args.name == "joint_stage_gnss_noise"  # its own runs, not the plain joint's
 
 
 def test_tiny_builds_and_matches_its_policy_schema():
