@@ -16,8 +16,7 @@ from vlga import weights
 from vlga.atomic import atomic_write_bytes
 from vlga.checkpoints import CheckpointError, external_prefixes, load_weights
 from vlga.config import from_dict
-from vlga.conventions.horizon import STEP_S
-from vlga.heads.baselines import constant_velocity_plan
+from vlga.heads.baselines import constant_velocity_baseline
 from vlga.policy import PolicyConfig, VLGAPolicy
 from vlga.sharding import shard_policy
 from vlga.training.callbacks import EMA
@@ -233,17 +232,6 @@ class VLGAModule(pl.LightningModule):
         path = Path(self.report_dir or self._report_directory()) / f"predictions_rank{self.global_rank}.json"
         atomic_write_bytes(path, json.dumps(rows, indent=1).encode())
         print(f"predictions for {len(rows)} samples written to {path}")
-
-
-def constant_velocity_baseline(batch: dict[str, Any], ego_status_source: str) -> torch.Tensor:
-    """(B, 6, 2) m: the velocity held for 3 s; with ego status the GT ``ego_velocity``, without it the last
-    past step's displacement (what a planner without the CAN bus knows; 0 where that step is missing)."""
-    if ego_status_source == "gt":
-        velocity = batch["ego_velocity"].float()
-    else:
-        last = batch["ego_past_traj"][:, -1].float() * batch["ego_past_mask"][:, -1:].float()
-        velocity = -last / STEP_S
-    return constant_velocity_plan(velocity)
 
 
 class NonFiniteLossError(ValueError):
