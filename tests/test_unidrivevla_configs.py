@@ -20,3 +20,6 @@ def test_unidrivevla_p_and_a_at_release_sizes(name):
     assert c.vision_dim == policy.experts["understanding"].config.vision.hidden_size
     assert c.num_levels == len(policy.experts["understanding"].config.vision.deepstack_visual_indexes) + 1
     assert a.tokens.num_condition_tokens == (1 if "b2d" in name else 2)
+    # Each release's ego-status layout: nuScenes' CAN bus, or Bench2Drive's speed / IMU / last steer.
+    layout = "bench2drive" if "b2d" in name else "nuscenes"
+    assert p.config.status_layout == a.config.status_layout == layout

@@ -1,7 +1,8 @@
 # VLGA-Base on Bench2Drive: as vlga_base.yaml, with U, P and A from UniDriveVLA's Bench2Drive-Base release
 # (configs/unidrivevla_b2d_stage2_unified_2b.py): 9 agent / 4 map classes, no occupancy queries, the
 # Bench2Drive ego box (4.89 x 1.84 x 1.49 m) sampled at its front face plus 12 learned points, 6-step motion;
-# A without a history token, conditioned on the 6-way route command, with Bench2Drive's delta statistics.
+# A without a history token, conditioned on the 6-way route command, with Bench2Drive's delta statistics;
+# P and A read and predict Bench2Drive's ego status (speed, planar accel, roll/pitch rates, last steer).
 # Read from `vlga convert-unidrivevla ... --model configs/model/vlga_base_b2d.yaml --out
 # checkpoints/unidrivevla_b2d_base`. Maps 1:1 onto vlga.policy.PolicyConfig.
 mot:
@@ -26,6 +27,7 @@ experts:
       head_dim: 128
       sees: [understanding]
       occupancy_head: false
+      status_layout: bench2drive
       front_end:
         embed_dims: 256
         num_groups: 8
@@ -76,6 +78,7 @@ experts:
       num_commands: 6
       delta_mean: [-0.0222, 2.0249]
       delta_std: [0.6720, 1.8586]
+      status_layout: bench2drive
       num_sample_steps: 10
       checkpoint: checkpoints/unidrivevla_b2d_base/action.safetensors
       gradient_checkpointing: true

@@ -88,3 +88,67 @@ def test_perception_tokens_follow_the_vision_features_and_losses_train_the_front
     assert set(losses) == set(p.loss_names) and all(torch.isfinite(v) for v in losses.values())
     sum(losses.values()).backward()
     assert p.front_end.fusion.feature_proj[0].weight.grad.abs().sum() > 0
+
+
+def test_the_bench2drive_status_layout_feeds_speed_rates_and_steer_to_the_status_token():
+    nus, b2d = action(), action(status_layout="bench2drive")
+    batch = step_batch(b2d, torch.randn(2, 6, 2))
+    steered = {**batch, "ego_last_steer": batch["ego_last_steer"] + 0.5}
+    assert not torch.allclose(b2d.status(steered, {}), b2d.status(batch, {}))
+    torch.testing.assert_close(nus.status(steered, {}), nus.status(batch, {}))
+    # speed, a_forward, a_left, rate about forward (LIDAR +y), about right (LIDAR +x), steer
+    v, acc, w = batch["ego_velocity"], batch["ego_accel"], batch["ego_angular_velocity"]
+    expected = torch.stack([v[:, 1], acc[:, 1], -acc[:, 0], w[:, 1], w[:, 0], batch["ego_last_steer"]], -1)
+    torch.testing.assert_close(b2d.status(batch, {})[:, 3:], expected)
+    with pytest.raises(KeyError, match=r"status_layout 'bench2drive'\) needs batch\['ego_last_steer'\]"):
+        b2d.status({k: val for k, val in batch.items() if k != "ego_last_steer"}, {})
+
+
+@pytest.mark.parametrize("expert", ["action", "perception"])
+def test_an_unknown_status_layout_names_the_key(expert):
+    with pytest.raises(ValueError, match=rf"{expert}\.status_layout: 'carla' is not one of nuscenes, bench2"):
+        if expert == "action":
+            action(status_layout="carla")
+        else:
+            UniDriveVLAPerceptionExpert(UniDriveVLAPerceptionConfig(status_layout="carla"))
+
+
+def _perception_status_loss(layout):
+    """P's ego-status loss on its example batch, the two stages' predictions, the target."""
+    p = UniDriveVLAPerceptionExpert(UniDriveVLAPerceptionConfig(status_layout=layout))
+    g = torch.Generator().manual_seed(0)
+    batch, upstream = p.example_batch(2, g), p.example_upstream(2, g)
+    stream = p.embed(batch, upstream)
+    out = p.read(stream.tokens, stream, batch)
+    stage1 = p._predictions(stream.extras["front_end"].stage1.predictions[-1])["ego_status"]
+    return p, batch, stream, out, stage1
+
+
+def test_nuscenes_status_loss_is_the_plain_l1_on_the_can_bus_layout():
+    p, batch, stream, out, stage1 = _perception_status_loss("nuscenes")
+    a, yaw = batch["ego_accel"], batch["ego_yaw_rate"]
+    target = torch.stack([a[:, 1], -a[:, 0], torch.full_like(yaw, 9.80665), 0 * yaw, 0 * yaw, yaw], -1)
+    expected = sum(torch.nn.functional.l1_loss(s.float(), target) for s in (stage1, out["ego_status"]))
+    torch.testing.assert_close(p.loss(out, stream, batch)["ego_status"], expected)
+
+
+def test_bench2drive_status_loss_ignores_abnormal_speed_and_acceleration():
+    p, batch, stream, out, stage1 = _perception_status_loss("bench2drive")
+    batch["ego_velocity"][0, 1] = 25.0  # sample 0: speed above 20 m/s
+    batch["ego_accel"][1] = torch.tensor([30.0, 30.0])  # sample 1: 42 m/s² in the plane
+    loss = p.loss(out, stream, batch)["ego_status"]
+    mask = torch.ones(2, 6)
+    mask[0, 0], mask[1, 1:3] = 0.0, 0.0
+    target = torch.stack([batch["ego_velocity"][:, 1], batch["ego_accel"][:, 1], -batch["ego_accel"][:, 0],
+                          batch["ego_angular_velocity"][:, 1], batch["ego_angular_velocity"][:, 0],
+                          batch["ego_last_steer"]], -1)
+    # mmdet's L1Loss with a weight: the weighted sum over the mean of all B x 6 entries
+    expected = sum(((s.float() - target).abs() * mask).sum() / 12 for s in (stage1, out["ego_status"]))
+    torch.testing.assert_close(loss, expected)
+    masked = out["ego_status"].clone()
+    masked[0, 0] += 3.0
+    masked[1, 1:3] -= 3.0
+    torch.testing.assert_close(p.loss({**out, "ego_status": masked}, stream, batch)["ego_status"], loss)
+    kept = out["ego_status"].clone()
+    kept[1, 0] += 3.0
+    assert not torch.allclose(p.loss({**out, "ego_status": kept}, stream, batch)["ego_status"], loss)

@@ -19,7 +19,12 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from vlga import weights
-from vlga.backbones.unidrivevla.ego_status import STATUS_DIMS, ego_status_from_batch
+from vlga.backbones.unidrivevla.ego_status import (
+    STATUS_DIMS,
+    check_layout,
+    ego_status_from_batch,
+    example_status_inputs,
+)
 from vlga.conventions.horizon import NUM_COMMANDS
 from vlga.experts.action import X_T, ActionConfig, ActionExpert, T, require
 from vlga.experts.base import Expert, StepFn, Stream
@@ -37,8 +42,10 @@ class UniDriveVLAActionConfig(ActionConfig):
     ``command_b2d``). delta_mean / delta_std: fixed normalisation of the per-step deltas, metres (Bench2Drive:
     [-0.0222, 2.0249] / [0.6720, 1.8586]). min_snr_gamma, waypoint_loss_weight, waypoint_grad_window: the loss.
     ego_status_source: "gt" (from the batch, vlga.backbones.unidrivevla.ego_status) or "predicted" (the
-    ``perception_source`` expert's ``ego_status`` read-out). checkpoint: this expert's weights (vlga layout, from
-    ``vlga convert-unidrivevla``), loaded strictly at build time; they train in the joint stage."""
+    ``perception_source`` expert's ``ego_status`` read-out). status_layout: which release's 6 status values
+    the GT status holds, ``nuscenes`` or ``bench2drive`` (vlga.backbones.unidrivevla.ego_status).
+    checkpoint: this expert's weights (vlga layout, from ``vlga convert-unidrivevla``), loaded strictly at
+    build time; they train in the joint stage."""
 
     pattern: str = "block_causal"
     history_token: bool = True
@@ -51,6 +58,7 @@ class UniDriveVLAActionConfig(ActionConfig):
     waypoint_loss_weight: float = 0.5
     waypoint_grad_window: int = 3
     perception_source: str = "perception"
+    status_layout: str = "nuscenes"
     checkpoint: str | None = None
 
 
@@ -61,6 +69,7 @@ class UniDriveVLAActionExpert(Expert):
     def __init__(self, config: UniDriveVLAActionConfig):
         if config.pattern != "block_causal":
             raise ValueError("action: UniDriveVLA's action stream is block_causal (history | status + actions)")
+        check_layout(config.status_layout, "action.status_layout")
         super().__init__(config)
         self.ego_status_source = config.ego_status_source
         self._check_source(self.ego_status_source)
@@ -92,7 +101,7 @@ class UniDriveVLAActionExpert(Expert):
         c = self.config
         require(batch, (c.command_key,), "the status token")
         if self.ego_status_source == "gt":
-            ego = ego_status_from_batch(batch)
+            ego = ego_status_from_batch(batch, c.status_layout)
         else:
             pred = upstream.get(c.perception_source, {})
             if "ego_status" not in pred:
@@ -161,4 +170,5 @@ class UniDriveVLAActionExpert(Expert):
             "ego_accel": 0.1 * torch.randn(b, 2, generator=generator),
             "ego_yaw_rate": 0.01 * torch.randn(b, generator=generator),
             c.command_key: torch.randint(0, c.num_commands, (b,), generator=generator),
+            **example_status_inputs(b, generator, c.status_layout),
         }

@@ -21,7 +21,12 @@ from vlga.backbones.unidrivevla.aggregation import lidar_to_image
 from vlga.backbones.unidrivevla.anchors import anchors_to_boxes
 from vlga.backbones.unidrivevla.config import SparsePerceptionConfig
 from vlga.backbones.unidrivevla.decoder import LayerPredictions
-from vlga.backbones.unidrivevla.ego_status import ego_status_from_batch
+from vlga.backbones.unidrivevla.ego_status import (
+    check_layout,
+    ego_status_from_batch,
+    ego_status_weight,
+    example_status_inputs,
+)
 from vlga.backbones.unidrivevla.front_end import SparseFrontEnd
 from vlga.conventions.bev import OCC_GRID_SIZE
 from vlga.experts.base import Expert, ExpertConfig, Stream
@@ -35,7 +40,9 @@ class UniDriveVLAPerceptionConfig(ExpertConfig):
     """front_end: the sparse front end (sizes, key points, anchors). vision_source: the expert whose shared
     ``vision_levels`` feed it (U). occupancy_head: vlga's BEV occupancy head on the occupancy tokens (trained
     in the baseline stage; UniDriveVLA decodes them with an OccWorld VAE instead, which vlga does not carry, so
-    a converted checkpoint needs ``false``). checkpoint: this expert's weights (safetensors, vlga layout, as
+    a converted checkpoint needs ``false``). status_layout: the release whose 6 ego-status values the read-out
+    predicts and is supervised with, ``nuscenes`` or ``bench2drive`` (vlga.backbones.unidrivevla.ego_status).
+    checkpoint: this expert's weights (safetensors, vlga layout, as
     written by ``vlga convert-unidrivevla``), loaded strictly (whether they train is ``model.stage``'s decision)."""
 
     sees: list[str] = field(default_factory=lambda: ["understanding"])
@@ -45,6 +52,7 @@ class UniDriveVLAPerceptionConfig(ExpertConfig):
     occupancy_cells_per_query: int = 2
     cls_weight: float = 2.0
     reg_weight: float = 0.25
+    status_layout: str = "nuscenes"
     checkpoint: str | None = None
 
 
@@ -53,6 +61,7 @@ class UniDriveVLAPerceptionExpert(Expert):
     loss_names = ("detection", "map", "occupancy", "ego_status")
 
     def __init__(self, config: UniDriveVLAPerceptionConfig):
+        check_layout(config.status_layout, "perception.status_layout")
         super().__init__(config)
         c = config.front_end
         self.front_end = SparseFrontEnd(c, config.hidden_size)
@@ -119,7 +128,8 @@ class UniDriveVLAPerceptionExpert(Expert):
     def loss(self, outputs: Mapping[str, Tensor], stream: Stream, batch: Mapping[str, Any]) -> dict[str, Tensor]:
         """Each loss runs when its labels are in the batch, on the last layer of each decoder stage: Hungarian
         set losses for boxes and polylines (map labels are optional: gt_map_pts (B, M, P, 2), gt_map_labels,
-        gt_map_mask), L1 on the ego status, BCE on occupancy."""
+        gt_map_mask), L1 on the ego status (abnormal readings weighted 0, averaged over all entries, as
+        mmdet's weighted L1), BCE on occupancy."""
         stages = (self._predictions(stream.extras["front_end"].stage1.predictions[-1]), outputs)
         c, losses = self.config, {}
         if "gt_boxes" in batch:
@@ -135,8 +145,10 @@ class UniDriveVLAPerceptionExpert(Expert):
         if "occupancy" in batch and "occupancy_logits" in outputs:
             losses["occupancy"] = occupancy_loss(outputs["occupancy_logits"], batch["occupancy"][:, 0])
         if "ego_accel" in batch:
-            target = ego_status_from_batch(batch)
-            losses["ego_status"] = sum(F.l1_loss(o["ego_status"].float(), target) for o in stages)
+            target = ego_status_from_batch(batch, c.status_layout)
+            weight = ego_status_weight(target, c.status_layout)
+            losses["ego_status"] = sum((F.l1_loss(o["ego_status"].float(), target, reduction="none") * weight
+                                        ).mean() for o in stages)
         return losses
 
     # --- contract helpers ---------------------------------------------------------------------------
@@ -170,4 +182,5 @@ class UniDriveVLAPerceptionExpert(Expert):
             "occupancy": (torch.rand(b, 6, 200, 200, generator=generator) > 0.9).to(torch.uint8),
             "ego_accel": torch.randn(b, 2, generator=generator),
             "ego_yaw_rate": 0.1 * torch.randn(b, generator=generator),
+            **example_status_inputs(b, generator, self.config.status_layout),
         }

@@ -1,16 +1,21 @@
-"""UniDriveVLA's ego status from a vlga batch.
+"""UniDriveVLA's 6-value ego status from a vlga batch, in the layout of the release a checkpoint comes from.
 
-UniDriveVLA conditions its action expert on (and its perception decoder predicts) the first 6 entries of the
-nuScenes converter's ego status: the CAN-bus pose message's acceleration and rotation rate in the ego frame
-(x forward, y left, z up; m/s², rad/s). That acceleration comes from an accelerometer, so level driving reads
-about +9.5 … 9.8 m/s² on z. vlga's batches carry the planar part only (``ego_accel`` on LIDAR_TOP axes,
-x right / y forward, and ``ego_yaw_rate``), so the rest is filled with level driving: a_z = g, no roll or pitch
-rate.
+``nuscenes``: the first 6 entries of the nuScenes converter's ego status: the CAN-bus pose message's
+acceleration and rotation rate in the ego frame (x forward, y left, z up; m/s², rad/s). That acceleration
+comes from an accelerometer, so level driving reads about +9.5 … 9.8 m/s² on z. vlga's nuScenes batches carry
+the planar part only (``ego_accel`` on LIDAR_TOP axes, x right / y forward, and ``ego_yaw_rate``), so the rest
+is filled with level driving: a_z = g, no roll or pitch rate.
+
+``bench2drive``: speed, forward and leftward acceleration (the CARLA IMU's, gravity-free in the plane), the
+rotation rates about the forward and the right axis (UniDriveVLA negates all three CARLA gyroscope axes, so
+its second rate turns about the right axis, not the left), and the steer in force (CARLA's [-1, 1], positive
+right). Its training loss drops the speed above 20 m/s and the acceleration above 40 m/s² in the plane
+(:func:`ego_status_weight`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import torch
@@ -18,15 +23,73 @@ from torch import Tensor
 
 STANDARD_GRAVITY_M_S2 = 9.80665
 STATUS_DIMS = 6
+#: Bench2Drive's ego-status loss ignores a speed above this (m/s) and a planar acceleration above
+#: ``MAX_SPEED / (0.1 s × 5 frames per keyframe)`` (m/s²), as abnormal readings.
+B2D_MAX_SPEED_M_S = 20.0
+B2D_MAX_ACCEL_M_S2 = B2D_MAX_SPEED_M_S / 0.5
 
 
-def ego_status_from_batch(batch: Mapping[str, Any]) -> Tensor:
+def _require(batch: Mapping[str, Any], keys: tuple[str, ...], layout: str) -> None:
+    for key in keys:
+        if key not in batch:
+            raise KeyError(f"UniDriveVLA ego status (status_layout '{layout}') needs batch['{key}']")
+
+
+def _nuscenes(batch: Mapping[str, Any]) -> Tensor:
     """ego_accel (B, 2) LIDAR_TOP m/s², ego_yaw_rate (B,) rad/s -> (B, 6): a_x, a_y, a_z (ego frame, m/s²),
     roll, pitch, yaw rate (rad/s)."""
-    for key in ("ego_accel", "ego_yaw_rate"):
-        if key not in batch:
-            raise KeyError(f"UniDriveVLA ego status needs batch['{key}']")
+    _require(batch, ("ego_accel", "ego_yaw_rate"), "nuscenes")
     accel, yaw_rate = batch["ego_accel"].float(), batch["ego_yaw_rate"].float()
     zero = torch.zeros_like(yaw_rate)
     return torch.stack([accel[:, 1], -accel[:, 0], torch.full_like(zero, STANDARD_GRAVITY_M_S2), zero, zero, yaw_rate],
                        dim=-1)
+
+
+def _bench2drive(batch: Mapping[str, Any]) -> Tensor:
+    """ego_velocity, ego_accel (B, 2), ego_angular_velocity (B, 3) on LIDAR_TOP axes, ego_last_steer (B,) ->
+    (B, 6): speed (m/s), a_forward, a_left (m/s²), rate about forward, about right (rad/s), steer."""
+    _require(batch, ("ego_velocity", "ego_accel", "ego_angular_velocity", "ego_last_steer"), "bench2drive")
+    velocity, accel = batch["ego_velocity"].float(), batch["ego_accel"].float()
+    rate = batch["ego_angular_velocity"].float()
+    # LIDAR_TOP is right-handed x right, y forward: about forward is +y, about right is +x.
+    return torch.stack([velocity[:, 1], accel[:, 1], -accel[:, 0], rate[:, 1], rate[:, 0],
+                        batch["ego_last_steer"].float()], dim=-1)
+
+
+STATUS_LAYOUTS: dict[str, Callable[[Mapping[str, Any]], Tensor]] = {"nuscenes": _nuscenes,
+                                                                     "bench2drive": _bench2drive}
+
+
+def check_layout(layout: str, where: str) -> None:
+    """Raise a ValueError naming ``where`` (the config key) unless ``layout`` is a known status layout."""
+    if layout not in STATUS_LAYOUTS:
+        raise ValueError(f"{where}: '{layout}' is not one of {', '.join(STATUS_LAYOUTS)}")
+
+
+def ego_status_from_batch(batch: Mapping[str, Any], layout: str = "nuscenes") -> Tensor:
+    """A vlga batch -> (B, 6) ego status in ``layout`` (see the module docstring)."""
+    check_layout(layout, "status_layout")
+    return STATUS_LAYOUTS[layout](batch)
+
+
+def ego_status_weight(status: Tensor, layout: str) -> Tensor:
+    """(B, 6) status from :func:`ego_status_from_batch` -> (B, 6) per-entry loss weight (0 drops an abnormal
+    reading: Bench2Drive's speed above 20 m/s, planar acceleration above 40 m/s²; nuScenes keeps all)."""
+    check_layout(layout, "status_layout")
+    weight = torch.ones_like(status)
+    if layout == "bench2drive":
+        weight[:, 0] = (status[:, 0] <= B2D_MAX_SPEED_M_S).to(status.dtype)
+        weight[:, 1:3] = (torch.linalg.vector_norm(status[:, 1:3], dim=-1, keepdim=True)
+                          <= B2D_MAX_ACCEL_M_S2).to(status.dtype)
+    return weight
+
+
+def example_status_inputs(batch_size: int, generator: torch.Generator, layout: str) -> dict[str, Tensor]:
+    """The batch keys ``layout`` reads beyond ``ego_accel`` and ``ego_yaw_rate``, for example batches."""
+    check_layout(layout, "status_layout")
+    if layout == "nuscenes":
+        return {}
+    b = batch_size
+    return {"ego_velocity": torch.stack([torch.zeros(b), 5.0 + torch.randn(b, generator=generator)], dim=-1),
+            "ego_angular_velocity": 0.02 * torch.randn(b, 3, generator=generator),
+            "ego_last_steer": 0.1 * torch.randn(b, generator=generator)}
