@@ -4,7 +4,9 @@ A sample token is ``<route>/<frame:05d>``; the route folder is its scene token. 
 (5 frames at the recording's 10 Hz), so the future and past waypoints come from frames ``t + 5k`` and
 ``t - 5k``. Everything is in the frame's LiDAR frame turned right-handed (x right, y forward, z up), as
 nuScenes samples are in LIDAR_TOP. The command is the route's (``command_near`` mapped as the agent maps the
-route it drives, ``commands.py``), not the future trajectory's; extra array: ``command_b2d`` (int64, 6-way).
+route it drives, ``commands.py``), not the future trajectory's. Extra arrays: ``command_b2d`` (int64, 6-way),
+``ego_angular_velocity`` (3,) and ``ego_last_steer`` () (`targets.py`), which UniDriveVLA's Bench2Drive status
+reads.
 """
 
 from __future__ import annotations
@@ -30,7 +32,9 @@ from vlga.data.bench2drive.layout import (
 )
 from vlga.data.bench2drive.lidar import load_b2d_points
 from vlga.data.bench2drive.targets import (
+    ego_angular_velocity,
     ego_status,
+    last_steer,
     lidar_ego_to_vlga,
     lidar_matrix,
     lidar_origins,
@@ -86,7 +90,9 @@ class Bench2DriveSource:
             cameras=self._cameras(route, t, now),
             points_lidar=self._lidar_points(route, t, now),
             command=three_way_command(road_option),
-            extras={"command_b2d": np.array(b2d_command_index(road_option), dtype=np.int64)},
+            extras={"command_b2d": np.array(b2d_command_index(road_option), dtype=np.int64),
+                    "ego_angular_velocity": ego_angular_velocity(anno, path),
+                    "ego_last_steer": np.array(last_steer(anno, path), dtype=np.float32)},
         )
 
     def future_waypoints(self, sample_token: str) -> tuple[np.ndarray, np.ndarray]:

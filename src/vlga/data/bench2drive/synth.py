@@ -45,6 +45,10 @@ class SynthRoute:
     #: ``RoadOption`` value of every frame, or one per frame.
     command_near: int | tuple[int, ...] = 4
     pedestrian_accel_mps2: float = 0.0
+    #: The control's steer recorded with every frame (CARLA's [-1, 1], positive right), or one per frame.
+    steer: float | tuple[float, ...] = 0.0
+    #: Roll and pitch rates the IMU's gyroscope reports (CARLA x and y, rad/s); the ground stays flat.
+    gyro_roll_pitch_rps: tuple[float, float] = (0.0, 0.0)
 
 
 def ego_pose(route: SynthRoute, t_s: float) -> tuple[float, float, float]:
@@ -75,8 +79,9 @@ def write_synth_route(root: str | Path, route: SynthRoute = SynthRoute()) -> Pat
         x, y, yaw = ego_pose(route, t)
         ego_to_world = Mount(x, y, 0.0, yaw).matrix()
         command = route.command_near if isinstance(route.command_near, int) else route.command_near[frame]
+        steer = route.steer if isinstance(route.steer, float | int) else route.steer[frame]
         walked = pedestrian + np.array([0.5 * route.pedestrian_accel_mps2 * t ** 2, 0.0, 0.0])
-        anno = _anno(route, t, ego_to_world, cameras, walked, command)
+        anno = _anno(route, t, ego_to_world, cameras, walked, command, float(steer))
         with gzip.open(folder / "anno" / f"{frame:05d}.json.gz", "wt", encoding="utf-8") as f:
             json.dump(anno, f)
         np.save(folder / "lidar" / f"{frame:05d}.npy", points.astype(np.float32))
@@ -121,7 +126,7 @@ def _box(kind: str, actor: int, center: np.ndarray, extent: tuple[float, float, 
 
 
 def _anno(route: SynthRoute, t: float, ego_to_world: np.ndarray, cameras: dict[str, CameraSpec],
-          pedestrian: np.ndarray, command: int) -> dict:
+          pedestrian: np.ndarray, command: int, steer: float) -> dict:
     x, y, yaw = ego_pose(route, t)
     rate = math.radians(route.yaw_rate_dps)
     lidar_to_ego = B2D_LIDAR.matrix()
@@ -145,8 +150,9 @@ def _anno(route: SynthRoute, t: float, ego_to_world: np.ndarray, cameras: dict[s
     ]
     return {
         "x": x, "y": y, "theta": math.radians(yaw) + math.pi / 2, "speed": route.speed_mps,
-        "throttle": 0.5, "steer": 0.0, "brake": 0.0, "reverse": False,
-        "acceleration": [0.0, route.speed_mps * rate, 9.81], "angular_velocity": [0.0, 0.0, rate],
+        "throttle": 0.5, "steer": steer, "brake": 0.0, "reverse": False,
+        "acceleration": [0.0, route.speed_mps * rate, 9.81],
+        "angular_velocity": [*route.gyro_roll_pitch_rps, rate],
         "command_near": command, "command_far": command,
         "x_command_near": float(ahead[0]), "y_command_near": float(ahead[1]),
         "x_command_far": float(ahead[0]), "y_command_far": float(ahead[1]),

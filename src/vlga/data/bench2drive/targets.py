@@ -47,6 +47,15 @@ def lidar_origins(world_to_now: np.ndarray, others: list[tuple[Anno, Path] | Non
     return traj, mask
 
 
+def _imu(anno: Anno, path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """CARLA ego -> vlga LIDAR rotation (3, 3); the IMU's accelerometer, gyroscope (3,), CARLA ego frame."""
+    accel = np.nan_to_num(np.asarray(field(anno, "acceleration", path), dtype=np.float64))
+    gyro = np.nan_to_num(np.asarray(field(anno, "angular_velocity", path), dtype=np.float64))
+    if accel.shape != (3,) or gyro.shape != (3,):
+        raise DataError(f"{path}: 'acceleration' and 'angular_velocity' must have 3 values each")
+    return lidar_ego_to_vlga(anno, path)[:3, :3], accel, gyro
+
+
 def ego_status(anno: Anno, path: Path) -> EgoStatus:
     """Speedometer, IMU accelerometer and gyroscope of this frame on vlga LIDAR axes.
 
@@ -54,11 +63,30 @@ def ego_status(anno: Anno, path: Path) -> EgoStatus:
     CARLA ego-frame readings (m/s^2, rad/s, z clockwise-positive), so the CCW yaw rate is
     ``-angular_velocity[2]``.
     """
-    rot = lidar_ego_to_vlga(anno, path)[:3, :3]
+    rot, accel, gyro = _imu(anno, path)
     speed = float(np.nan_to_num(float(field(anno, "speed", path) or 0.0)))
-    accel = np.nan_to_num(np.asarray(field(anno, "acceleration", path), dtype=np.float64))
-    gyro = np.nan_to_num(np.asarray(field(anno, "angular_velocity", path), dtype=np.float64))
-    if accel.shape != (3,) or gyro.shape != (3,):
-        raise DataError(f"{path}: 'acceleration' and 'angular_velocity' must have 3 values each")
     velocity = rot @ np.array([speed, 0.0, 0.0])
     return EgoStatus(velocity[:2].astype(np.float32), (rot @ accel)[:2].astype(np.float32), float(-gyro[2]))
+
+
+def ego_angular_velocity(anno: Anno, path: Path) -> np.ndarray:
+    """The IMU gyroscope as a right-handed angular velocity on vlga LIDAR axes -> (3,) float32 rad/s; its z is
+    :func:`ego_status`'s CCW yaw rate."""
+    rot, _, gyro = _imu(anno, path)
+    # An angular velocity is a pseudovector: the handedness flip in ``rot`` also flips its sign.
+    return (np.linalg.det(rot) * (rot @ gyro)).astype(np.float32)
+
+
+def last_steer(anno: Anno, path: Path) -> float:
+    """The steer in force when the frame was recorded (CARLA's [-1, 1], positive right).
+
+    The collector stores the vehicle's control as it reads it at the tick (``get_control()``), the one the
+    expert chose at the previous frame: the anno's own ``steer`` is the closed-loop agent's previous control.
+    Deviation: UniDriveVLA takes that step's steer from the expert's discrete action in
+    ``expert_assessment/<frame - 1>.npz``, a pickle vlga does not load; the anno has that decision as applied.
+    """
+    value = field(anno, "steer", path)
+    try:
+        return float(np.nan_to_num(float(value)))
+    except (TypeError, ValueError):
+        raise DataError(f"{path}: field 'steer' must be a number, got {value!r}") from None
