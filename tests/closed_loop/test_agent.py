@@ -1,5 +1,7 @@
 """VLGAAgent end to end without CARLA: a synthetic sensor dict, a fake planner with a known trajectory."""
 
+import gzip
+import json
 import math
 from types import SimpleNamespace
 
@@ -7,10 +9,14 @@ import numpy as np
 import pytest
 import torch
 
+from vlga.backbones.unidrivevla.ego_status import ego_status_from_batch
 from vlga.closed_loop import VLGAAgent, get_entry_point
 from vlga.closed_loop.control import VehicleControl
 from vlga.closed_loop.geo import GeoReference, compass_to_yaw, world_to_vlga
 from vlga.config import ConfigError
+from vlga.data.bench2drive import Bench2DriveDataset
+from vlga.data.bench2drive.synth import SynthRoute, write_synth_route
+from vlga.data.collate import collate_samples
 
 # The look-alike control is asserted here; tests/closed_loop/test_control.py covers the real one.
 pytestmark = pytest.mark.usefixtures("without_carla")
@@ -115,6 +121,33 @@ def test_zero_plan_brakes_and_without_ego_status_zeroes_it(tmp_path, monkeypatch
     assert source == "none" and not bf16
     assert not batch["ego_velocity"].any() and not batch["ego_accel"].any()
     assert batch["ego_yaw_rate"].item() == 0
+    assert not batch["ego_angular_velocity"].any() and batch["ego_last_steer"].item() == 0
+
+
+def test_bench2drive_status_from_sensors_and_last_steer_equals_the_datasets(tmp_path, monkeypatch):
+    right = [(0.5, 2.0), (1.5, 3.5), (3.0, 4.5), (5.0, 5.0), (7.0, 5.2), (9.0, 5.3)]
+    agent, planner = _agent(tmp_path, monkeypatch, right, [(3.0, 3.0), (5.0, 9.0), (5.0, 19.0)])
+    steer = agent.run_step(_input(), 0.0).steer
+    assert planner.calls[0][0]["ego_last_steer"].item() == 0 and steer > 0.1  # no control before the first
+    # The recorded frame of a route driven with that control in force, and the same state on the sensors.
+    write_synth_route(tmp_path / "b2d", SynthRoute(speed_mps=6.0, yaw_rate_dps=15.0, steer=steer,
+                                                   gyro_roll_pitch_rps=(0.03, -0.02)))
+    anno_file = tmp_path / "b2d" / SynthRoute().name / "anno" / "00007.json.gz"
+    with gzip.open(anno_file, "rt") as f:
+        anno = json.load(f)
+    anno["acceleration"][0] = 1.25  # speeding up, so every status entry has a value of its own
+    with gzip.open(anno_file, "wt") as f:
+        json.dump(anno, f)
+    sample = Bench2DriveDataset(tmp_path / "b2d", "all", (18, 32))[7]
+    data = _input(speed=anno["speed"])
+    data["IMU"] = (0, np.array([*anno["acceleration"], *anno["angular_velocity"], anno["theta"]]))
+    agent.run_step(data, 0.1)
+    sensed = ego_status_from_batch(planner.calls[1][0], "bench2drive")
+    recorded = ego_status_from_batch(collate_samples([sample]), "bench2drive")
+    assert recorded.abs().min() > 0
+    torch.testing.assert_close(sensed, recorded)
+    yaw_rate = planner.calls[1][0]["ego_yaw_rate"]
+    torch.testing.assert_close(yaw_rate, sample["ego_yaw_rate"].reshape(1))
 
 
 def test_bad_config_is_one_line(tmp_path, monkeypatch):

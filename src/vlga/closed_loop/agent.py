@@ -23,7 +23,7 @@ from vlga.closed_loop.control import make_control
 from vlga.closed_loop.ego_history import DeadReckoning, EgoHistory
 from vlga.closed_loop.geo import GeoReference, compass_to_yaw, world_to_vlga
 from vlga.closed_loop.metric_info import METRIC_INFO_FILE, MetricInfoRecorder, actor_metric_frame
-from vlga.closed_loop.observation import model_batch, rig_calibration
+from vlga.closed_loop.observation import EgoReading, ego_reading, model_batch, rig_calibration
 from vlga.closed_loop.pid import ControlOutput, TrajectoryController
 from vlga.closed_loop.planner import Planner, load_planner
 from vlga.closed_loop.rigs import RIGS
@@ -32,7 +32,6 @@ from vlga.closed_loop.sensors import SensorFrame, read_sensors, sensor_specs
 from vlga.conventions.horizon import NUM_FUTURE_STEPS
 from vlga.conventions.rig import CAMERAS
 from vlga.data.bench2drive.commands import b2d_command_index, three_way_command
-from vlga.data.bench2drive.frames import CARLA_TO_VLGA
 
 try:
     from leaderboard.autoagents.autonomous_agent import AutonomousAgent, Track
@@ -107,13 +106,12 @@ class VLGAAgent(AutonomousAgent):
         self.route = RouteFollower(points, options, self.cfg.route_min_distance_m,
                                    self.cfg.route_max_distance_m)
 
-    def _ego_status(self, frame: SensorFrame) -> tuple[np.ndarray, np.ndarray, float]:
-        """Velocity, acceleration (LIDAR axes), CCW yaw rate; zeros unless the status comes from sensors."""
+    def _ego_status(self, frame: SensorFrame) -> EgoReading:
+        """Speedometer, IMU and the previous tick's steer (what UniDriveVLA's Bench2Drive status reads) on
+        LIDAR axes; zeros unless the status comes from sensors."""
         if self.cfg.ego_status_source != "sensors":
-            return np.zeros(2), np.zeros(2), 0.0
-        # The IMU is mounted without rotation, so its CARLA axes are the ego's and the LiDAR's.
-        axes = CARLA_TO_VLGA[:3, :3]
-        return np.array([0.0, frame.speed]), (axes @ frame.accel)[:2], float(-frame.gyro[2])
+            return EgoReading()
+        return ego_reading(frame, self.last_output.steer if self.last_output is not None else 0.0)
 
     def _plan(self, batch: dict[str, torch.Tensor]) -> np.ndarray:
         autocast = (torch.autocast(device_type=self.device.type, dtype=torch.bfloat16)
@@ -138,10 +136,9 @@ class VLGAAgent(AutonomousAgent):
         here = xy if self.odometry is None else self.odometry.update(timestamp, frame.speed, self.yaw)
         past, past_mask = self.history.past_waypoints(timestamp, here, self.yaw)
         self.history.add(timestamp, here)
-        velocity, accel, yaw_rate = self._ego_status(frame)
-        batch = model_batch(frame.images, self.intrinsics, self.cam_to_lidar, past, past_mask, velocity,
-                            accel, yaw_rate, three_way_command(road_option), b2d_command_index(road_option),
-                            target, self.device)
+        batch = model_batch(frame.images, self.intrinsics, self.cam_to_lidar, past, past_mask,
+                            self._ego_status(frame), three_way_command(road_option),
+                            b2d_command_index(road_option), target, self.device)
         self.planned_trajectory = self._plan(batch)
         self.last_output = self.controller.step(self.planned_trajectory, frame.speed, target)
         self.step += 1
