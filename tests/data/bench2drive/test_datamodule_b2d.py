@@ -17,6 +17,8 @@ def test_batches_and_action_stats_from_a_generated_route(tmp_path):
     batch = dm.on_after_batch_transfer(next(iter(dm.train_dataloader())), 0)
     assert batch["images"].dtype == torch.float32 and batch["images"].shape[1:] == (6, 3, 32, 64)
     assert batch["ego_fut_traj"].shape == (2, 6, 2) and batch["occupancy"].shape == (2, 6, 200, 200)
+    # What UniDriveVLA's Bench2Drive ego status reads beyond the common keys reaches the batch.
+    assert batch["ego_angular_velocity"].shape == (2, 3) and batch["ego_last_steer"].shape == (2,)
     stats = dm.action_stats()
     # Straight at 4 m/s: every 0.5 s delta is (0, 2) m along the LiDAR y axis, so mean (0, 2) and std 0.
     torch.testing.assert_close(stats["mean"], torch.tensor([0.0, 2.0]), atol=1e-3, rtol=0)
