@@ -119,6 +119,7 @@ def test_geometry_input_moves_the_plan_and_nothing_before_geometry(full_vlga, da
     for source in ("gt", "predicted"):  # A's ego-status token from the batch / from P's read-out
         base = plan(policy, batch, source)
         moved = plan(policy, batch, source, geometry_images=batch["images"].flip(0))
+        assert "geometry.hidden" in base, "the plan did not run G"
         upstream = upstream_of_geometry(base)
         assert {k.partition(".")[0] for k in upstream} == {"understanding", "perception"}
         for key, value in upstream.items():  # the mask: G's new tokens reach neither U nor P
