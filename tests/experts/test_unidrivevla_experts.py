@@ -60,6 +60,23 @@ def test_status_comes_from_the_batch_or_from_perception():
         a.status(batch, {})
 
 
+def test_nine_status_dims_give_the_status_token_the_ego_velocity():
+    a = action(status_dims=9)
+    batch = step_batch(a, torch.randn(2, 6, 2))
+    assert a.tokens.status_mlp.fc1.in_features == 3 + 9
+    status = a.status(batch, {})
+    # LIDAR_TOP (x right, y forward) velocity -> UniDriveVLA's ego frame (x forward, y left), after the 6 entries.
+    torch.testing.assert_close(status[:, 3 + 6:3 + 8], torch.stack([batch["ego_velocity"][:, 1],
+                                                                  -batch["ego_velocity"][:, 0]], dim=-1))
+    faster = {**batch, "ego_velocity": batch["ego_velocity"] * 1.5}
+    assert not torch.allclose(hidden(a, faster), hidden(a, batch))
+    a.ego_status_source = "predicted"
+    with pytest.raises(ValueError, match="status_dims is 9 but perception's ego_status read-out has 6"):
+        a.status(batch, {"perception": {"ego_status": torch.randn(2, 6)}})
+    with pytest.raises(ValueError, match="action.status_dims is 10"):
+        action(status_dims=10)
+
+
 def test_perception_names_the_upstream_features_it_needs():
     p = UniDriveVLAPerceptionExpert(UniDriveVLAPerceptionConfig())
     g = torch.Generator().manual_seed(0)

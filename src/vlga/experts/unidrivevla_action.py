@@ -42,8 +42,9 @@ class UniDriveVLAActionConfig(ActionConfig):
     ``command_b2d``). delta_mean / delta_std: fixed normalisation of the per-step deltas, metres (Bench2Drive:
     [-0.0222, 2.0249] / [0.6720, 1.8586]). min_snr_gamma, waypoint_loss_weight, waypoint_grad_window: the loss.
     ego_status_source: "gt" (from the batch, vlga.backbones.unidrivevla.ego_status) or "predicted" (the
-    ``perception_source`` expert's ``ego_status`` read-out). status_layout: which release's 6 status values
-    the GT status holds, ``nuscenes`` or ``bench2drive`` (vlga.backbones.unidrivevla.ego_status).
+    ``perception_source`` expert's ``ego_status`` read-out). status_layout: which release's status values
+    the GT status holds, ``nuscenes`` or ``bench2drive`` (vlga.backbones.unidrivevla.ego_status); status_dims:
+    how many (6; ``nuscenes`` takes up to 9, the converter's leading entries: 7-9 are the ego velocity).
     checkpoint: this expert's weights (vlga layout, from ``vlga convert-unidrivevla``), loaded strictly at
     build time; they train in the joint stage."""
 
@@ -69,7 +70,7 @@ class UniDriveVLAActionExpert(Expert):
     def __init__(self, config: UniDriveVLAActionConfig):
         if config.pattern != "block_causal":
             raise ValueError("action: UniDriveVLA's action stream is block_causal (history | status + actions)")
-        check_layout(config.status_layout, "action.status_layout")
+        check_layout(config.status_layout, "action.status_layout", config.status_dims, "action.status_dims")
         super().__init__(config)
         self.ego_status_source = config.ego_status_source
         self._check_source(self.ego_status_source)
@@ -101,13 +102,16 @@ class UniDriveVLAActionExpert(Expert):
         c = self.config
         require(batch, (c.command_key,), "the status token")
         if self.ego_status_source == "gt":
-            ego = ego_status_from_batch(batch, c.status_layout)
+            ego = ego_status_from_batch(batch, c.status_layout, c.status_dims)
         else:
             pred = upstream.get(c.perception_source, {})
             if "ego_status" not in pred:
                 raise KeyError(f"action: ego_status_source 'predicted' needs upstream['{c.perception_source}']"
                                "['ego_status']")
             ego = pred["ego_status"].float()
+            if ego.shape[-1] != c.status_dims:
+                raise ValueError(f"action: status_dims is {c.status_dims} but {c.perception_source}'s ego_status "
+                                 f"read-out has {ego.shape[-1]} (set its front_end.status_dims to match)")
         command = F.one_hot(batch[c.command_key].long(), c.num_commands).to(ego.dtype)
         return torch.cat([command, ego], dim=-1)
 
@@ -170,5 +174,5 @@ class UniDriveVLAActionExpert(Expert):
             "ego_accel": 0.1 * torch.randn(b, 2, generator=generator),
             "ego_yaw_rate": 0.01 * torch.randn(b, generator=generator),
             c.command_key: torch.randint(0, c.num_commands, (b,), generator=generator),
-            **example_status_inputs(b, generator, c.status_layout),
+            **example_status_inputs(b, generator, c.status_layout, c.status_dims),
         }

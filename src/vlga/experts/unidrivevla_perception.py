@@ -40,9 +40,9 @@ class UniDriveVLAPerceptionConfig(ExpertConfig):
     """front_end: the sparse front end (sizes, key points, anchors). vision_source: the expert whose shared
     ``vision_levels`` feed it (U). occupancy_head: vlga's BEV occupancy head on the occupancy tokens (trained
     in the baseline stage; UniDriveVLA decodes them with an OccWorld VAE instead, which vlga does not carry, so
-    a converted checkpoint needs ``false``). status_layout: the release whose 6 ego-status values the read-out
-    predicts and is supervised with, ``nuscenes`` or ``bench2drive`` (vlga.backbones.unidrivevla.ego_status).
-    checkpoint: this expert's weights (safetensors, vlga layout, as
+    a converted checkpoint needs ``false``). status_layout: the release whose ego-status values (``front_end.
+    status_dims`` of them) the read-out predicts and is supervised with, ``nuscenes`` or ``bench2drive``
+    (vlga.backbones.unidrivevla.ego_status). checkpoint: this expert's weights (safetensors, vlga layout, as
     written by ``vlga convert-unidrivevla``), loaded strictly (whether they train is ``model.stage``'s decision)."""
 
     sees: list[str] = field(default_factory=lambda: ["understanding"])
@@ -61,7 +61,8 @@ class UniDriveVLAPerceptionExpert(Expert):
     loss_names = ("detection", "map", "occupancy", "ego_status")
 
     def __init__(self, config: UniDriveVLAPerceptionConfig):
-        check_layout(config.status_layout, "perception.status_layout")
+        check_layout(config.status_layout, "perception.status_layout", config.front_end.status_dims,
+                     "perception.front_end.status_dims")
         super().__init__(config)
         c = config.front_end
         self.front_end = SparseFrontEnd(c, config.hidden_size)
@@ -145,7 +146,7 @@ class UniDriveVLAPerceptionExpert(Expert):
         if "occupancy" in batch and "occupancy_logits" in outputs:
             losses["occupancy"] = occupancy_loss(outputs["occupancy_logits"], batch["occupancy"][:, 0])
         if "ego_accel" in batch:
-            target = ego_status_from_batch(batch, c.status_layout)
+            target = ego_status_from_batch(batch, c.status_layout, c.front_end.status_dims)
             weight = ego_status_weight(target, c.status_layout)
             losses["ego_status"] = sum((F.l1_loss(o["ego_status"].float(), target, reduction="none") * weight
                                         ).mean() for o in stages)
@@ -182,5 +183,5 @@ class UniDriveVLAPerceptionExpert(Expert):
             "occupancy": (torch.rand(b, 6, 200, 200, generator=generator) > 0.9).to(torch.uint8),
             "ego_accel": torch.randn(b, 2, generator=generator),
             "ego_yaw_rate": 0.1 * torch.randn(b, generator=generator),
-            **example_status_inputs(b, generator, self.config.status_layout),
+            **example_status_inputs(b, generator, self.config.status_layout, self.config.front_end.status_dims),
         }

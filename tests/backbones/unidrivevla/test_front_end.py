@@ -3,6 +3,7 @@ order, the loss helpers' gradient window and the ego-status conversion."""
 
 from __future__ import annotations
 
+import pytest
 import torch
 import torch.nn.functional as F
 
@@ -79,3 +80,17 @@ def test_ego_status_is_on_ego_axes_with_level_driving_filled_in():
     status = ego_status_from_batch(batch)
     torch.testing.assert_close(status, torch.tensor([[2.0, 0.0, STANDARD_GRAVITY_M_S2, 0.0, 0.0, 0.1],
                                                      [0.0, -1.5, STANDARD_GRAVITY_M_S2, 0.0, 0.0, -0.2]]))
+
+
+def test_nine_dims_append_the_velocity_on_ego_axes():
+    # The nuScenes converter's entries 7-9 are the CAN velocity on the ego frame: driving forward (LIDAR_TOP +y)
+    # at 6 m/s reads v_x = 6; drifting right (LIDAR_TOP +x) reads v_y < 0.
+    batch = {"ego_accel": torch.tensor([[0.0, 2.0]]), "ego_yaw_rate": torch.tensor([0.1]),
+             "ego_velocity": torch.tensor([[0.5, 6.0]])}
+    status = ego_status_from_batch(batch, dims=9)
+    torch.testing.assert_close(status, torch.tensor([[2.0, 0.0, STANDARD_GRAVITY_M_S2, 0.0, 0.0, 0.1, 6.0, -0.5, 0.0]]))
+    torch.testing.assert_close(ego_status_from_batch(batch, dims=7), status[:, :7])
+    with pytest.raises(KeyError, match="ego_velocity"):
+        ego_status_from_batch({k: v for k, v in batch.items() if k != "ego_velocity"}, dims=9)
+    with pytest.raises(ValueError, match="status_dims is 10"):
+        ego_status_from_batch(batch, dims=10)

@@ -24,7 +24,7 @@ class SparsePerceptionConfig:
     yaw and velocity embeddings, concatenated to embed_dims ([128, 32, 32, 64]). num_layers / num_stage1_layers:
     decoder layers in all and before the MoT (6 / 3). *_points: fixed key points (box-relative) and the number of
     learned ones per anchor; map key points: map_points samples × len(map_heights) × map_learnable_points.
-    status_dims: the ego-status read-out (6: CAN acceleration and rotation rate). motion_*: modes and 0.5 s steps
+    status_dims: the ego-status read-out (6: CAN acceleration and rotation rate; 9 adds the velocity). motion_*: modes and 0.5 s steps
     of the agents' motion (6 / 12). dropout / weight_dropout: attention and FFN dropout (0.1), aggregation
     weight dropout (0.15), training only.
     """

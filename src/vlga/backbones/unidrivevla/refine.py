@@ -60,7 +60,7 @@ class PointRefinement(nn.Module):
 
 
 class EgoStatusRefinement(nn.Module):
-    """Ego status (status_dims) from the ego instance: UniDriveVLA's CAN acceleration and rotation rate."""
+    """Ego status (status_dims) from the ego instance: the leading entries of UniDriveVLA's (vlga.backbones.unidrivevla.ego_status)."""
 
     def __init__(self, embed_dims: int, status_dims: int):
         super().__init__()
