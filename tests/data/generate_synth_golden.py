@@ -25,8 +25,8 @@ from vlga.data.synth.writer import scene_scenario
 #: (seed, keyframes, scenes): ``vlga drive``'s default 20 routes, and the sim tests' seed-3 routes.
 WORLDS = ((0, 20, 20), (3, 12, 5))
 #: The tiny set whose tables are recorded (default world, small sensors so it writes in about a second).
-TABLES_CONFIG = dict(num_scenes=5, keyframes_per_scene=3, val_scenes=1, image_hw=(14, 25), lidar_beams=2,
-                     lidar_azimuths=20, pre_sweeps=0)
+TABLES_CONFIG = {"num_scenes": 5, "keyframes_per_scene": 3, "val_scenes": 1, "image_hw": (14, 25),
+                 "lidar_beams": 2, "lidar_azimuths": 20, "pre_sweeps": 0}
 
 
 def scene_record(scenario) -> dict:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from vlga.data.dataset import NuScenesDataset
 from vlga.data.nuscenes_source import NuScenesSource
@@ -10,6 +11,7 @@ from vlga.data.prepare import build_index, load_prepared
 from vlga.data.sample import SampleConfig
 from vlga.data.sample_datamodule import SampleDataModule
 from vlga.data.synth.cache import DEMO_VERSION, cache_dir, demo_root
+from vlga.data.synth.writer import synth_config
 from vlga.data.tables import NuScenesTables
 
 
@@ -33,10 +35,12 @@ class NuScenesDataModule(SampleDataModule):
         cache_dir: str | None = None,
         shuffle_seed: int = 0,
         past_gnss_noise_deg: float = 0.0,
+        synth: dict[str, Any] | None = None,
     ) -> None:
         """``root=None`` selects the embedded demo set (generated on first use; ``version`` is then ignored).
 
-        ``image_size`` is (H, W); ``cache_dir`` defaults to ``$VLGA_CACHE`` or ``~/.cache/vlga``.
+        ``image_size`` is (H, W); ``cache_dir`` defaults to ``$VLGA_CACHE`` or ``~/.cache/vlga``; ``synth``:
+        fields of :class:`vlga.data.synth.SynthConfig` for the demo set (its size, kinds, obstacle geometry).
         """
         super().__init__(batch_size, num_workers, persistent_workers, pin_memory, train_split, val_split,
                          shuffle_seed, past_gnss_noise_deg)
@@ -47,6 +51,7 @@ class NuScenesDataModule(SampleDataModule):
         self.max_boxes = max_boxes
         self.cache_dir = cache_dir
         self._resolved: tuple[str, str] | None = None
+        self.synth = synth_config(synth)
 
     def _cache_root(self) -> Path:
         return Path(self.cache_dir) if self.cache_dir else cache_dir()
@@ -58,7 +63,7 @@ class NuScenesDataModule(SampleDataModule):
                 manifest = load_prepared(self.prepared_dir)[1]
                 self._resolved = (self.root or manifest["root"], manifest["version"])
             elif self.root is None:
-                self._resolved = (str(demo_root()), DEMO_VERSION)
+                self._resolved = (str(demo_root(self.synth)), DEMO_VERSION)
             else:
                 self._resolved = (self.root, self.version)
         return self._resolved

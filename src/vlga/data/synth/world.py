@@ -11,7 +11,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vlga.conventions.bev import EGO_WIDTH_M
+
+#: The default world's scenario kinds, in the order its scenes cycle through them.
 KINDS = ("curve_left", "stop", "curve_right", "swerve", "follow")
+#: Opt-in kinds (``SynthConfig.kinds``) whose right path follows from a parked car's metric lateral position.
+METRIC_KINDS = ("nudge", "stop_or_go")
+ALL_KINDS = KINDS + METRIC_KINDS
 LANE_WIDTH_M = 3.5
 PATH_STEP_M = 0.25
 
@@ -149,10 +155,54 @@ _CAR = (1.9, 4.5, 1.6)
 _TRUCK = (2.5, 7.5, 3.0)
 _PEDESTRIAN = (0.7, 0.7, 1.75)
 _BARRIER = (0.5, 2.0, 1.0)
+#: Lateral margin the ego keeps between its side and a parked car's near side (nudge, stop_or_go).
+CLEARANCE_M = 0.8
+#: The furthest left the ego nudges: its left side then touches its lane's left edge.
+MAX_NUDGE_M = LANE_WIDTH_M / 2 - EGO_WIDTH_M / 2
+#: Where the ego halts behind an obstacle's rear: 6 m, or with ``random_layout`` a gap drawn from the range.
+STOP_GAP_M, STOP_GAP_RANGE_M = 6.0, (3.0, 8.0)
+#: A scaled vehicle longer than this is annotated as a truck.
+TRUCK_LENGTH_M = 6.0
 
 
-def make_scenario(kind: str, rng: np.random.Generator, duration_s: float) -> Scenario:
-    """A scene of ``kind`` whose right trajectory follows from its 3D layout (lead car, obstacle, curve)."""
+def _scaled(size: tuple[float, float, float], factor: float) -> tuple[float, float, float]:
+    return tuple(float(v) for v in np.multiply(size, factor))  # type: ignore[return-value]
+
+
+def _obstacle_car(rng: np.random.Generator, scale: tuple[float, float] | None) -> tuple[str, tuple]:
+    """The obstacle of a stop / nudge / stop_or_go scene -> (category, size wlh): a car, scaled by a factor
+    drawn from ``scale`` (all three dimensions) when given."""
+    if scale is None:
+        return "vehicle.car", _CAR
+    size = _scaled(_CAR, float(rng.uniform(*scale)))
+    return ("vehicle.truck" if size[1] > TRUCK_LENGTH_M else "vehicle.car"), size
+
+
+def parked_car_response(near_side_m: float) -> tuple[float, bool]:
+    """A parked car's near side (lateral offset, m; the ego lane is centred on 0) -> (the ego's leftward
+    nudge in m, whether it must halt instead): it keeps CLEARANCE_M, nudging at most MAX_NUDGE_M."""
+    shift = max(0.0, near_side_m + CLEARANCE_M + EGO_WIDTH_M / 2)
+    return (0.0, True) if shift > MAX_NUDGE_M else (shift, False)
+
+
+def make_scenario(
+    kind: str,
+    rng: np.random.Generator,
+    duration_s: float,
+    obstacle_scale: tuple[float, float] | None = None,
+    random_layout: bool = False,
+) -> Scenario:
+    """A scene of ``kind`` whose right trajectory follows from its 3D layout (lead car, obstacle, curve).
+
+    stop: a car stopped in the ego lane, the ego halts a gap behind its rear; swerve: a parked truck blocks
+    the lane, the ego passes in the oncoming lane; nudge: a car parked at the kerb juts into the ego lane, the
+    ego shifts left by exactly what keeps CLEARANCE_M from its near side (none when it does not intrude);
+    stop_or_go: the same with the car anywhere from clear of the lane to deep in it, so its lateral position
+    decides between driving on, nudging and halting behind it (when the lane leaves no room to nudge).
+    ``obstacle_scale`` scales those obstacle cars; ``random_layout`` draws the obstacle's distance, the stop
+    gap, the truck's size and the kerb cars' sizes and offsets. With neither (the default world) the random
+    draws are exactly those of the five original kinds.
+    """
     v0 = float(rng.uniform(5.0, 8.5))
     length = v0 * (duration_s + 4) + 120.0
     curvature = 0.0
@@ -161,21 +211,39 @@ def make_scenario(kind: str, rng: np.random.Generator, duration_s: float) -> Sce
     road = RoadPath.from_curvature(length, float(rng.uniform(8.0, 25.0)), curvature)
     agents: list[Agent] = []
     ego = Ego(v0)
-    obstacle_s = v0 * duration_s * 0.45 + 15.0
+    obstacle_s = v0 * duration_s * (float(rng.uniform(0.3, 0.6)) if random_layout else 0.45) + 15.0
+
+    def stop_behind(length_m: float) -> float:
+        gap = float(rng.uniform(*STOP_GAP_RANGE_M)) if random_layout else STOP_GAP_M
+        return obstacle_s - length_m / 2 - gap
+
     if kind == "stop":
-        # A car stopped in the ego lane: the ego brakes to halt 6 m behind its rear bumper. The car drives
-        # on 1 s after the scene ends, so a closed loop run past the scene can complete the route.
+        # The car drives on 1 s after the scene ends, so a closed loop run past the scene can complete the route.
+        category, size = _obstacle_car(rng, obstacle_scale)
         agents.append(
-            Agent("stopped_car", "vehicle.car", _CAR, obstacle_s, 0.0, 0.0, depart_t_s=duration_s + 1.0,
+            Agent("stopped_car", category, size, obstacle_s, 0.0, 0.0, depart_t_s=duration_s + 1.0,
                   depart_speed_mps=v0)
         )
-        ego = Ego(v0, stop_s_m=obstacle_s - _CAR[1] / 2 - 6.0)
+        ego = Ego(v0, stop_s_m=stop_behind(size[1]))
     elif kind == "swerve":
-        # A parked truck blocks the ego lane: the ego passes it in the (empty) oncoming lane.
-        agents.append(Agent("parked_truck", "vehicle.truck", _TRUCK, obstacle_s, 0.0, 0.0))
+        truck = _scaled(_TRUCK, float(rng.uniform(0.7, 1.3))) if random_layout else _TRUCK
+        agents.append(Agent("parked_truck", "vehicle.truck", truck, obstacle_s, 0.0, 0.0))
         ego = Ego(v0, swerve_center_s_m=obstacle_s)
     elif kind == "follow":
         agents.append(Agent("lead_car", "vehicle.car", _CAR, 16.0, 0.0, v0))
+    elif kind in METRIC_KINDS:
+        category, size = _obstacle_car(rng, obstacle_scale)
+        # nudge: from 0.6 m clear of the line where the ego needs to nudge to a full nudge; stop_or_go: from
+        # clear of the lane to 0.2 m short of the lane centre.
+        edge = -CLEARANCE_M - EGO_WIDTH_M / 2
+        low, high = (edge - 0.6, edge + MAX_NUDGE_M) if kind == "nudge" else (-2.8, -0.2)
+        near_side = float(rng.uniform(low, high))
+        agents.append(Agent("parked_car", category, size, obstacle_s, near_side - size[0] / 2, 0.0,
+                            depart_t_s=duration_s + 1.0, depart_speed_mps=v0))
+        shift, halt = parked_car_response(near_side)
+        ego = Ego(v0, stop_s_m=stop_behind(size[1])) if halt else \
+            Ego(v0, swerve_center_s_m=obstacle_s, swerve_offset_m=shift, swerve_ramp_m=12.0,
+                swerve_hold_m=size[1] + 8.0)
     if kind != "swerve":
         agents.append(
             Agent(
@@ -188,8 +256,16 @@ def make_scenario(kind: str, rng: np.random.Generator, duration_s: float) -> Sce
                 oncoming=True,
             )
         )
+    # Kerb cars skip the stretch where a nudge / stop_or_go car is parked (their draws stay those of every scene).
+    kerb = agents[0] if kind in METRIC_KINDS else None
     for i, s in enumerate(np.sort(rng.uniform(5.0, length - 60.0, size=4))):
-        agents.append(Agent(f"parked_{i}", "vehicle.car", _CAR, float(s), -LANE_WIDTH_M / 2 - 2.2, 0.0))
+        size, d = _CAR, -LANE_WIDTH_M / 2 - 2.2
+        if random_layout:
+            size = _scaled(_CAR, float(rng.uniform(0.7, 1.4)))
+            d = -LANE_WIDTH_M / 2 - size[0] / 2 - float(rng.uniform(0.8, 2.0))
+        if kerb is not None and abs(s - kerb.s0_m) < (size[1] + kerb.size_wlh[1]) / 2 + 1.0:
+            continue
+        agents.append(Agent(f"parked_{i}", "vehicle.car", size, float(s), d, 0.0))
     for i in range(2):
         agents.append(
             Agent(

@@ -15,13 +15,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from vlga.config import ConfigError, from_dict
 from vlga.conventions.rig import LIDAR
 from vlga.data.geometry import make_pose, rot_to_quat, yaw_to_quat
 from vlga.data.lidar import write_lidar_points
 from vlga.data.synth.raycast import GROUND, MISS, points_in_boxes, raycast
 from vlga.data.synth.render import render_camera, road_polygons
 from vlga.data.synth.rig import cameras, lidar_to_ego
-from vlga.data.synth.world import KINDS, Scenario, make_scenario
+from vlga.data.synth.world import ALL_KINDS, KINDS, Scenario, make_scenario
 
 GENERATOR_VERSION = 1
 VERSION = "v1.0-mini"
@@ -67,7 +68,7 @@ VISIBILITY_LEVELS = {"1": "v0-40", "2": "v40-60", "3": "v60-80", "4": "v80-100"}
 
 @dataclass(frozen=True)
 class SynthConfig:
-    """Size of the generated set; every field feeds the cache key."""
+    """Size and world of the generated set (YAML: ``data.synth``); every field feeds the cache key."""
 
     num_scenes: int = 8
     keyframes_per_scene: int = 20
@@ -79,6 +80,28 @@ class SynthConfig:
     lidar_range_m: float = 70.0
     #: LiDAR sweeps recorded before the first keyframe, so early keyframes have a sweep history too.
     pre_sweeps: int = 10
+    #: Scenario kinds scene i cycles through (kind ``(i + seed) % len(kinds)``); world.ALL_KINDS has all seven.
+    kinds: tuple[str, ...] = KINDS
+    #: Factor range scaling the stop / nudge / stop_or_go obstacle car; None: every car has the fixed size.
+    obstacle_scale: tuple[float, float] | None = None
+    #: Random obstacle distance, stop gap (3-8 m), truck size and kerb cars' size and offset; False: fixed.
+    random_layout: bool = False
+
+    def __post_init__(self) -> None:
+        # YAML and argparse give lists; equality and the cache key want the tuples the defaults are.
+        object.__setattr__(self, "image_hw", tuple(int(v) for v in self.image_hw))
+        if isinstance(self.kinds, str):
+            raise ConfigError(f"kinds: expected a list of kinds, got '{self.kinds}'")
+        object.__setattr__(self, "kinds", tuple(self.kinds))
+        unknown = [k for k in self.kinds if k not in ALL_KINDS]
+        if unknown or not self.kinds:
+            raise ConfigError(f"kinds: unknown kind '{unknown[0]}' (kinds: {', '.join(ALL_KINDS)})" if unknown
+                              else "kinds: empty; name at least one of " + ", ".join(ALL_KINDS))
+        if self.obstacle_scale is not None:
+            scale = tuple(float(v) for v in self.obstacle_scale)
+            if len(scale) != 2 or not 0 < scale[0] <= scale[1]:
+                raise ConfigError(f"obstacle_scale: expected [low, high] with 0 < low <= high, got {scale}")
+            object.__setattr__(self, "obstacle_scale", scale)
 
     def key(self) -> str:
         blob = json.dumps(self.__dict__, sort_keys=True, default=list)
@@ -86,6 +109,16 @@ class SynthConfig:
             f"synth-g{GENERATOR_VERSION}-s{self.seed}-n{self.num_scenes}x{self.keyframes_per_scene}-"
             f"{self.image_hw[1]}x{self.image_hw[0]}-{hashlib.sha256(blob.encode()).hexdigest()[:8]}"
         )
+
+
+def synth_config(fields: dict | None) -> SynthConfig:
+    """``data.synth`` (SynthConfig fields; None: the default demo set) -> SynthConfig; a bad key or value fails
+    in one line naming it."""
+    try:
+        return from_dict(SynthConfig, fields, "data.synth")
+    except ConfigError as exc:
+        message = str(exc)
+        raise ConfigError(message if message.startswith("data.synth") else f"data.synth.{message}") from None
 
 
 class _Tables:
@@ -164,8 +197,9 @@ def generate(out_dir: str | Path, config: SynthConfig | None = None) -> Path:
 def scene_scenario(config: SynthConfig, index: int) -> Scenario:
     """The world of scene ``index`` of the set ``config`` describes (its kind cycles with index and seed)."""
     rng = np.random.default_rng([config.seed, index])
-    kind = KINDS[(index + config.seed) % len(KINDS)]
-    return make_scenario(kind, rng, (config.keyframes_per_scene - 1) * KEYFRAME_PERIOD_S)
+    kind = config.kinds[(index + config.seed) % len(config.kinds)]
+    return make_scenario(kind, rng, (config.keyframes_per_scene - 1) * KEYFRAME_PERIOD_S, config.obstacle_scale,
+                         config.random_layout)
 
 
 def _write_scene(out: Path, tables: _Tables, config: SynthConfig, index: int) -> None:
