@@ -21,7 +21,7 @@ AGENTS = sorted(str(p.relative_to(CONFIGS)) for p in (CONFIGS / "agents").glob("
 def test_every_yaml_is_covered():
     covered = set(STAGES) | {f"model/{m}" for m in MODELS} | set(OVERLAYS) | set(AGENTS)
     covered |= {"from_baseline.yaml", "data/demo.yaml", "data/nuscenes.yaml", "data/bench2drive.yaml",
-                "gnss_noise.yaml"}
+                "data/ablation.yaml", "gnss_noise.yaml"}
     every = {str(p.relative_to(CONFIGS)) for p in CONFIGS.rglob("*.yaml")}
     assert every <= covered, f"configs without a validating test: {sorted(every - covered)}"
 
@@ -54,6 +54,19 @@ def parse_only(args: list[str]):
 
     return ParseOnly(VLGAModule, SampleDataModule, subclass_mode_data=True, args=args, run=False,
                      parser_kwargs={"exit_on_error": False}).config
+
+
+def test_ablation_data_is_the_geometry_world_with_hundreds_of_val_samples_of_every_kind():
+    from vlga.data.synth.world import ALL_KINDS
+    from vlga.data.synth.writer import scene_scenario, synth_config
+
+    cfg = parse_only(["--config", str(CONFIGS / "joint_stage.yaml"), "--data", str(CONFIGS / "data/ablation.yaml")])
+    synth = synth_config(cfg.data.init_args.synth)
+    assert synth.obstacle_scale == (0.5, 2.0) and synth.random_layout and set(synth.kinds) == set(ALL_KINDS)
+    assert synth.val_scenes * synth.keyframes_per_scene >= 300
+    n_train = synth.num_scenes - synth.val_scenes
+    for split in (range(n_train), range(n_train, synth.num_scenes)):
+        assert {scene_scenario(synth, i).kind for i in split} == set(ALL_KINDS)
 
 
 @pytest.mark.parametrize("stage", STAGES)

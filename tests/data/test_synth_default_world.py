@@ -82,6 +82,7 @@ def test_every_field_feeds_the_cache_key():
     ({"kinds": "nudge"}, "data.synth.kinds: expected a list of kinds"),
     ({"kinds": []}, "data.synth.kinds: empty"),
     ({"obstacle_scale": [2.0, 0.5]}, "data.synth.obstacle_scale: expected"),
+    ({"obstacle_scale": "big"}, "data.synth.obstacle_scale: expected"),
     ({"random_layout": "yes"}, "data.synth.random_layout: expected bool"),
 ])
 def test_bad_synth_block_fails_in_one_line_naming_the_key(fields, message):

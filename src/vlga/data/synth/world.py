@@ -11,7 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vlga.conventions.bev import EGO_WIDTH_M
+from vlga.conventions.bev import EGO_CENTRE_AHEAD_M, EGO_LENGTH_M, EGO_WIDTH_M
+from vlga.data.synth.rig import LIDAR_TRANSLATION_M
 
 #: The default world's scenario kinds, in the order its scenes cycle through them.
 KINDS = ("curve_left", "stop", "curve_right", "swerve", "follow")
@@ -159,8 +160,11 @@ _BARRIER = (0.5, 2.0, 1.0)
 CLEARANCE_M = 0.8
 #: The furthest left the ego nudges: its left side then touches its lane's left edge.
 MAX_NUDGE_M = LANE_WIDTH_M / 2 - EGO_WIDTH_M / 2
-#: Where the ego halts behind an obstacle's rear: 6 m, or with ``random_layout`` a gap drawn from the range.
-STOP_GAP_M, STOP_GAP_RANGE_M = 6.0, (3.0, 8.0)
+#: The ego's front bumper ahead of its origin (the rear axle): ST-P3's ego box around the rig's LiDAR.
+EGO_FRONT_M = LIDAR_TRANSLATION_M[0] + EGO_CENTRE_AHEAD_M + EGO_LENGTH_M / 2
+#: The default world halts the ego's origin 6 m behind an obstacle's rear (its front 2.5 m); with
+#: ``random_layout`` its front halts a gap drawn from STOP_GAP_RANGE_M behind it.
+STOP_GAP_M, STOP_GAP_RANGE_M = 6.0, (1.0, 5.0)
 #: A scaled vehicle longer than this is annotated as a truck.
 TRUCK_LENGTH_M = 6.0
 
@@ -176,6 +180,13 @@ def _obstacle_car(rng: np.random.Generator, scale: tuple[float, float] | None) -
         return "vehicle.car", _CAR
     size = _scaled(_CAR, float(rng.uniform(*scale)))
     return ("vehicle.truck" if size[1] > TRUCK_LENGTH_M else "vehicle.car"), size
+
+
+def _either(rng: np.random.Generator, *bands: tuple[float, float]) -> float:
+    """One draw: a value uniform in one of ``bands`` ((low, high) each), each band as likely."""
+    u = float(rng.uniform(0.0, len(bands)))
+    low, high = bands[int(u)]
+    return low + (u - int(u)) * (high - low)
 
 
 def parked_car_response(near_side_m: float) -> tuple[float, bool]:
@@ -197,10 +208,10 @@ def make_scenario(
     stop: a car stopped in the ego lane, the ego halts a gap behind its rear; swerve: a parked truck blocks
     the lane, the ego passes in the oncoming lane; nudge: a car parked at the kerb juts into the ego lane, the
     ego shifts left by exactly what keeps CLEARANCE_M from its near side (none when it does not intrude);
-    stop_or_go: the same with the car anywhere from clear of the lane to deep in it, so its lateral position
-    decides between driving on, nudging and halting behind it (when the lane leaves no room to nudge).
+    stop_or_go: the car stands either clear of the ego's path (it drives on) or so far into the lane that no
+    nudge within the lane keeps CLEARANCE_M (it halts behind it), so its lateral position decides.
     ``obstacle_scale`` scales those obstacle cars; ``random_layout`` draws the obstacle's distance, the stop
-    gap, the truck's size and the kerb cars' sizes and offsets. With neither (the default world) the random
+    gap (front bumper to the car's rear), the truck's size and the kerb cars' sizes and offsets. With neither (the default world) the random
     draws are exactly those of the five original kinds.
     """
     v0 = float(rng.uniform(5.0, 8.5))
@@ -214,7 +225,7 @@ def make_scenario(
     obstacle_s = v0 * duration_s * (float(rng.uniform(0.3, 0.6)) if random_layout else 0.45) + 15.0
 
     def stop_behind(length_m: float) -> float:
-        gap = float(rng.uniform(*STOP_GAP_RANGE_M)) if random_layout else STOP_GAP_M
+        gap = EGO_FRONT_M + float(rng.uniform(*STOP_GAP_RANGE_M)) if random_layout else STOP_GAP_M
         return obstacle_s - length_m / 2 - gap
 
     if kind == "stop":
@@ -233,11 +244,11 @@ def make_scenario(
         agents.append(Agent("lead_car", "vehicle.car", _CAR, 16.0, 0.0, v0))
     elif kind in METRIC_KINDS:
         category, size = _obstacle_car(rng, obstacle_scale)
-        # nudge: from 0.6 m clear of the line where the ego needs to nudge to a full nudge; stop_or_go: from
-        # clear of the lane to 0.2 m short of the lane centre.
+        # The near side beyond which the ego must nudge; nudge: from 0.6 m short of it to a full nudge;
+        # stop_or_go: as often clear of the ego's path as blocking it by 0.1 m or more beyond a full nudge.
         edge = -CLEARANCE_M - EGO_WIDTH_M / 2
-        low, high = (edge - 0.6, edge + MAX_NUDGE_M) if kind == "nudge" else (-2.8, -0.2)
-        near_side = float(rng.uniform(low, high))
+        near_side = float(rng.uniform(edge - 0.6, edge + MAX_NUDGE_M)) if kind == "nudge" else \
+            _either(rng, (-2.8, edge - 0.1), (edge + MAX_NUDGE_M + 0.1, 0.3))
         agents.append(Agent("parked_car", category, size, obstacle_s, near_side - size[0] / 2, 0.0,
                             depart_t_s=duration_s + 1.0, depart_speed_mps=v0))
         shift, halt = parked_car_response(near_side)
@@ -256,16 +267,19 @@ def make_scenario(
                 oncoming=True,
             )
         )
-    # Kerb cars skip the stretch where a nudge / stop_or_go car is parked (their draws stay those of every scene).
-    kerb = agents[0] if kind in METRIC_KINDS else None
+    # Outside the default world a kerb car is left out where another car is parked (the draws stay the same);
+    # the default world keeps its kerb cars as they always were, overlaps included.
+    tidy = random_layout or kind in METRIC_KINDS
+    kerb = agents[:1] if kind in METRIC_KINDS else []
     for i, s in enumerate(np.sort(rng.uniform(5.0, length - 60.0, size=4))):
         size, d = _CAR, -LANE_WIDTH_M / 2 - 2.2
         if random_layout:
             size = _scaled(_CAR, float(rng.uniform(0.7, 1.4)))
             d = -LANE_WIDTH_M / 2 - size[0] / 2 - float(rng.uniform(0.8, 2.0))
-        if kerb is not None and abs(s - kerb.s0_m) < (size[1] + kerb.size_wlh[1]) / 2 + 1.0:
+        if tidy and any(abs(s - k.s0_m) < (size[1] + k.size_wlh[1]) / 2 + 1.0 for k in kerb):
             continue
-        agents.append(Agent(f"parked_{i}", "vehicle.car", size, float(s), d, 0.0))
+        kerb.append(Agent(f"parked_{i}", "vehicle.car", size, float(s), d, 0.0))
+        agents.append(kerb[-1])
     for i in range(2):
         agents.append(
             Agent(

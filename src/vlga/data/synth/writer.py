@@ -84,7 +84,7 @@ class SynthConfig:
     kinds: tuple[str, ...] = KINDS
     #: Factor range scaling the stop / nudge / stop_or_go obstacle car; None: every car has the fixed size.
     obstacle_scale: tuple[float, float] | None = None
-    #: Random obstacle distance, stop gap (3-8 m), truck size and kerb cars' size and offset; False: fixed.
+    #: Random obstacle distance, stop gap (1-5 m bumper to rear), truck and kerb car sizes and kerb offsets.
     random_layout: bool = False
 
     def __post_init__(self) -> None:
@@ -98,9 +98,13 @@ class SynthConfig:
             raise ConfigError(f"kinds: unknown kind '{unknown[0]}' (kinds: {', '.join(ALL_KINDS)})" if unknown
                               else "kinds: empty; name at least one of " + ", ".join(ALL_KINDS))
         if self.obstacle_scale is not None:
-            scale = tuple(float(v) for v in self.obstacle_scale)
+            try:
+                scale = tuple(float(v) for v in self.obstacle_scale)
+            except (TypeError, ValueError):
+                scale = ()
             if len(scale) != 2 or not 0 < scale[0] <= scale[1]:
-                raise ConfigError(f"obstacle_scale: expected [low, high] with 0 < low <= high, got {scale}")
+                raise ConfigError(f"obstacle_scale: expected [low, high] with 0 < low <= high, "
+                                  f"got {self.obstacle_scale!r}")
             object.__setattr__(self, "obstacle_scale", scale)
 
     def key(self) -> str:
