@@ -45,6 +45,12 @@ def _one_line(exc: BaseException) -> str:
         return f"{exc.filename}: {exc.strerror}"
     text = str(exc).strip() or type(exc).__name__
     lines = [line.strip() for line in text.splitlines() if line.strip()]
+    if lines[0].startswith("Does not validate against any of the Union subtypes") and "Errors:" in lines:
+        # jsonargparse's report on a `data:` class whose constructor refused its arguments: the first error
+        # listed is the constructor's own one-line message (the others say why `data` is not None).
+        errors = lines[lines.index("Errors:") + 1:]
+        if errors and errors[0].startswith("- "):
+            return errors[0].removeprefix("- ")
     if len(lines) > 1 and lines[0].startswith("Caught ") and "Original Traceback" in text:
         # Re-raised from a DataLoader worker: the message carries the worker's traceback; its last line is
         # "<module>.<ErrorType>: <the message>".

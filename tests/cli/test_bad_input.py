@@ -272,6 +272,15 @@ def test_unknown_key(workdir, capsys):
           workdir / "configs")
 
 
+@pytest.mark.parametrize(("synth", "message"), [
+    ("{num_scene: 3}", "data.synth: unknown key 'num_scene'"),
+    ("{kinds: [stop, zigzag]}", "data.synth.kinds: unknown kind 'zigzag'"),
+])
+def test_bad_synth_block_names_its_key(workdir, capsys, synth, message):
+    line = fails(capsys, ["fit", *GEOMETRY, "--data.synth", synth], message, workdir / "configs")
+    assert line.startswith(f"error: {message}"), line
+
+
 def test_stage_trainable_and_loss_weights_disagree(workdir, capsys):
     fails(capsys, ["fit", "--config", "configs/geometry_stage.yaml", "--model.stage.trainable", '["action.*"]'],
           "action", workdir / "configs")

@@ -85,7 +85,7 @@ def _alongside(track, box):
 
 def test_obstacles_are_scaled_cars_standing_still(world):
     factors = []
-    for kind, _, boxes in _scenes(world):
+    for _, _, boxes in _scenes(world):
         assert len(boxes) > 0 and np.ptp(boxes[:, :3], axis=0).max() < 1e-9  # annotated, never moving
         factor = boxes[0, 3:6] / CAR_WLH
         np.testing.assert_allclose(factor, factor[0], rtol=1e-9)  # all three dimensions scale together
