@@ -26,7 +26,7 @@ model:
              "perception.front_end.decoder.layers.*.ego_aggregation.*",
              "perception.front_end.decoder.motion_refine.*", "perception.front_end.motion_down.*"]
   optimizer:
-    lr: 1.0e-4
+    lr: 1.0e-3
     weight_decay: 1.0e-7
     warmup_steps: 20
 data: data/demo.yaml

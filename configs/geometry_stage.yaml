@@ -11,7 +11,7 @@ model:
       geometry.pointmap: 1.0
     trainable: ["geometry.*"]      # the backbone is a declared frozen part and never trains
   optimizer:
-    lr: 1.0e-4
+    lr: 1.0e-3
     weight_decay: 1.0e-7
     warmup_steps: 20
 data: data/demo.yaml

@@ -9,8 +9,8 @@ trains G and A on flow + 0.1 pointmap; no_geometry drops G and trains A on flow)
 up to about lr per step whatever its gradient's scale, so 4 steps at 1e-3 move each trained weight by up to
 ~4e-3: every one changes, G's and A's weight norms move by over 1 % (asserted; 3.7 % and 1.7 % measured)
 and the pointmap loss falls, so the plans come from weights the joint losses wrote, not from the init. The
-joint stage's own lr (5e-5, 20 warm-up steps) would move them by ~2.5e-5 in 4 steps: the init in all but
-name. Whether a converged A *uses* G is `vlga ablate`'s question, not a unit test's.
+joint stage's 20 warm-up steps would keep 4 steps near zero lr: the init in all but name. Whether a
+converged A *uses* G is `vlga ablate`'s question, not a unit test's.
 """
 
 from pathlib import Path

@@ -85,7 +85,9 @@ def test_max_steps_then_continue_equals_straight(straight, workdir):
 def test_sigkill_after_a_step_checkpoint_then_resume_equals_straight(straight, workdir):
     marker = workdir / "paused"
     pause = json.dumps([{"class_path": "pause.PauseBeforeStep", "init_args": {"at": K, "marker": str(marker)}}])
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")])}
+    # The child computes with as many threads as this process, or float reductions need not agree bitwise.
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")]),
+           "OMP_NUM_THREADS": str(torch.get_num_threads())}
     proc = subprocess.Popen([sys.executable, "-m", "vlga.cli", "fit", *RUN, "--trainer.max_steps", str(2 * K),
                              "--trainer.logger.init_args.save_dir", "killed", "--checkpoint.every_n_train_steps",
                              "1", "--trainer.callbacks", pause], env=env, stdout=subprocess.DEVNULL,
