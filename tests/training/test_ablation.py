@@ -10,9 +10,9 @@ from vlga.cli import build_cli, check_configs, main
 from vlga.metrics import METRIC_KEYS
 from vlga.training.ablation import ROWS, AblationConfig, run_ablation
 
-#: One step per stage, no validation, 1 test batch (2 val samples).
+#: One step per stage, no validation, 1 test batch of 2 (2 val samples; the joint stage's own batches are 4).
 QUICK = ["--trainer.max_epochs", "1", "--trainer.limit_train_batches", "1", "--trainer.limit_val_batches", "0",
-         "--trainer.limit_test_batches", "1", "--trainer.enable_progress_bar", "false",
+         "--trainer.limit_test_batches", "1", "--data.batch_size", "2", "--trainer.enable_progress_bar", "false",
          "--trainer.enable_model_summary", "false"]
 SETTINGS = ("with ego status", "without ego status")
 
