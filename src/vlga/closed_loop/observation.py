@@ -10,7 +10,7 @@ import torch
 from vlga.closed_loop.rigs import Rig
 from vlga.closed_loop.sensors import SensorFrame
 from vlga.conventions.rig import CAMERAS
-from vlga.data.bench2drive.frames import CARLA_TO_VLGA, cam_to_lidar
+from vlga.data.bench2drive.frames import CARLA_TO_VLGA, cam_to_lidar, rotate_angular_velocity
 from vlga.data.images import scale_intrinsics
 
 
@@ -30,8 +30,8 @@ def ego_reading(frame: SensorFrame, last_steer: float) -> EgoReading:
     (`vlga.data.bench2drive.targets`); ``last_steer``: the previous tick's control (0 before the first)."""
     # The IMU is mounted without rotation, so its CARLA axes are the ego's and the LiDAR's.
     axes = CARLA_TO_VLGA[:3, :3]
-    # An angular velocity is a pseudovector: the handedness flip also flips its sign.
-    return EgoReading(np.array([0.0, frame.speed]), (axes @ frame.accel)[:2], -(axes @ frame.gyro),
+    return EgoReading(np.array([0.0, frame.speed]), (axes @ frame.accel)[:2],
+                      rotate_angular_velocity(axes, frame.gyro),
                       float(last_steer))
 
 

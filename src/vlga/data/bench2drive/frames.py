@@ -34,6 +34,13 @@ def cam_to_lidar(cam2ego: np.ndarray, lidar2ego: np.ndarray) -> np.ndarray:
     return ego_to_lidar(lidar2ego) @ np.asarray(cam2ego, dtype=np.float64) @ STD_CAM_TO_UE_CAM
 
 
+def rotate_angular_velocity(rotation: np.ndarray, angular_velocity: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation or reflection between frames, (3,) angular velocity rad/s -> (3,) in the target frame."""
+    # An angular velocity is a pseudovector: a handedness flip (det -1, as in CARLA_TO_VLGA) also flips its sign.
+    rotation = np.asarray(rotation, dtype=np.float64)
+    return np.linalg.det(rotation) * (rotation @ np.asarray(angular_velocity, dtype=np.float64))
+
+
 def carla_heading(yaw_deg: np.ndarray) -> np.ndarray:
     """(...,) CARLA yaw, degrees clockwise seen from above -> (..., 3) unit forward vectors, CARLA world."""
     yaw = np.deg2rad(np.asarray(yaw_deg, dtype=np.float64))

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from vlga.conventions.rig import LIDAR
-from vlga.data.bench2drive.frames import ego_to_lidar, world_to_lidar
+from vlga.data.bench2drive.frames import ego_to_lidar, rotate_angular_velocity, world_to_lidar
 from vlga.data.bench2drive.layout import Anno, field, matrix
 from vlga.data.errors import DataError
 from vlga.data.geometry import transform_points
@@ -73,8 +73,7 @@ def ego_angular_velocity(anno: Anno, path: Path) -> np.ndarray:
     """The IMU gyroscope as a right-handed angular velocity on vlga LIDAR axes -> (3,) float32 rad/s; its z is
     :func:`ego_status`'s CCW yaw rate."""
     rot, _, gyro = _imu(anno, path)
-    # An angular velocity is a pseudovector: the handedness flip in ``rot`` also flips its sign.
-    return (np.linalg.det(rot) * (rot @ gyro)).astype(np.float32)
+    return rotate_angular_velocity(rot, gyro).astype(np.float32)
 
 
 def last_steer(anno: Anno, path: Path) -> float:
