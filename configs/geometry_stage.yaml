@@ -22,7 +22,7 @@ trainer:
   accelerator: auto
   devices: 1
   precision: 32-true
-  max_epochs: 4
+  max_epochs: 1
   log_every_n_steps: 10
   logger:
     class_path: lightning.pytorch.loggers.CSVLogger

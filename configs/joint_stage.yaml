@@ -1,8 +1,8 @@
 # Stage 2, joint (paper Sec. 3.5, App. B): the action expert is unfrozen and trained by flow matching;
 # L_pmap stays at weight 0.1. Starts from the geometry stage's output (model.init_from: that run's directory,
 # whose newest last.ckpt is used; or any .ckpt / exported .safetensors).
-# Defaults: the tiny model on the embedded synthetic data; its schedule (batches of 4, lr 2e-3 cosine, 20 epochs =
-# 600 steps) is sized for that model on a CPU: the paper's (lr 5e-5) is in the overlays below.
+# Defaults: the tiny model on the embedded synthetic data; its schedule (batches of 4, lr 2e-3 cosine, 6 epochs =
+# 630 steps) is sized for that model on a CPU: the paper's (lr 5e-5) is in the overlays below.
 # Paper settings on nuScenes: add `--config configs/nuscenes/joint_base.yaml` (or _large).
 seed_everything: 0
 model:
@@ -27,7 +27,7 @@ trainer:
   accelerator: auto
   devices: 1
   precision: 32-true
-  max_epochs: 20
+  max_epochs: 6
   log_every_n_steps: 10
   logger:
     class_path: lightning.pytorch.loggers.CSVLogger

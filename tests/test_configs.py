@@ -21,7 +21,7 @@ AGENTS = sorted(str(p.relative_to(CONFIGS)) for p in (CONFIGS / "agents").glob("
 def test_every_yaml_is_covered():
     covered = set(STAGES) | {f"model/{m}" for m in MODELS} | set(OVERLAYS) | set(AGENTS)
     covered |= {"from_baseline.yaml", "data/demo.yaml", "data/nuscenes.yaml", "data/bench2drive.yaml",
-                "data/ablation.yaml", "gnss_noise.yaml"}
+                "geometry_world.yaml", "gnss_noise.yaml"}
     every = {str(p.relative_to(CONFIGS)) for p in CONFIGS.rglob("*.yaml")}
     assert every <= covered, f"configs without a validating test: {sorted(every - covered)}"
 
@@ -60,7 +60,8 @@ def test_ablation_data_is_the_geometry_world_with_hundreds_of_val_samples_of_eve
     from vlga.data.synth.world import ALL_KINDS
     from vlga.data.synth.writer import scene_scenario, synth_config
 
-    cfg = parse_only(["--config", str(CONFIGS / "joint_stage.yaml"), "--data", str(CONFIGS / "data/ablation.yaml")])
+    cfg = parse_only(["--config", str(CONFIGS / "joint_stage.yaml"), "--config", str(CONFIGS / "geometry_world.yaml")])
+    assert cfg.data.init_args.batch_size == 4  # the stage's own
     synth = synth_config(cfg.data.init_args.synth)
     assert synth.obstacle_scale == (0.5, 2.0) and synth.random_layout and set(synth.kinds) == set(ALL_KINDS)
     assert synth.val_scenes * synth.keyframes_per_scene >= 300

@@ -1,6 +1,6 @@
-# Embedded synthetic demo set (8 scenes x 20 keyframes, nuScenes format), generated on first use into
+# Embedded synthetic demo set (23 scenes x 20 keyframes, nuScenes format), generated on first use into
 # $VLGA_CACHE (default ~/.cache/vlga). Init args of vlga.data.datamodule.NuScenesDataModule.
-root: null                    # null -> the demo set; scenes synth-0000..0005 train, 0006..0007 val
+root: null                    # null -> the demo set; scenes synth-0000..0020 train, 0021..0022 val
 prepared_dir: null            # samples are prepared on the fly and cached
 image_size: [96, 192]         # H, W (native 224x400)
 num_sweeps: 10

@@ -243,21 +243,25 @@ def ablate_main(argv: list[str]) -> int:
     p.add_argument("--no-baseline", action="store_true",
                    help="the model config loads pretrained P and A (UniDriveVLA): skip the baseline stage")
     p.add_argument("--resamples", type=int, default=2000, help="bootstrap resamplings of the val samples")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="runs trained at once, each in its own process with its share of the CPU threads and, "
+                        "with GPUs, one GPU each (default 1: one after another, in this process)")
     args = p.parse_args(own)
     overlays = []
     for value in args.config:
         stage, sep, rest = value.partition(":")
         named = sep and "/" not in stage and not Path(value).exists()
         overlays.append((stage, Path(rest)) if named else (None, Path(value)))
-
-    def launch(command: list[str]) -> None:
-        check_configs(command[1:])
-        build_cli(command)
-
     run_ablation(AblationConfig(out=Path(args.out), seeds=args.seeds, rows=args.rows, overlays=overlays,
                                 lightning_args=lightning, baseline=not args.no_baseline,
-                                resamples=args.resamples), launch)
+                                resamples=args.resamples, jobs=args.jobs), launch_stage)
     return 0
+
+
+def launch_stage(command: list[str]) -> None:
+    """One `vlga fit` / `vlga test` in this process (module-level: `vlga ablate --jobs` sends it to workers)."""
+    check_configs(command[1:])
+    build_cli(command)
 
 
 def visualize_main(argv: list[str]) -> int:

@@ -95,7 +95,7 @@ def test_vlga_synth_flags_map_onto_the_config(monkeypatch, tmp_path):
     written = []
     monkeypatch.setattr(synth_cli, "generate", lambda out, config: written.append(config))
     synth_cli.main(["--out", str(tmp_path)])
-    assert written.pop() == SynthConfig(num_scenes=8, val_scenes=2)
+    assert written.pop() == SynthConfig()
     synth_cli.main(["--out", str(tmp_path), "--scenes", "12", "--kinds", "nudge", "stop_or_go",
                     "--obstacle-scale", "0.5", "2", "--random-layout"])
     assert written.pop() == SynthConfig(num_scenes=12, val_scenes=3, kinds=("nudge", "stop_or_go"),

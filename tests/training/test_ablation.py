@@ -123,3 +123,36 @@ def test_out_dir_holding_something_else_is_refused(workdir, capsys):
     assert main(["ablate", "--out", "mine"]) == 2
     assert "holds no ablation" in capsys.readouterr().err
     assert [p.name for p in (workdir / "mine").iterdir()] == ["notes.txt"]
+
+
+def test_parallel_jobs_match_one_after_another(workdir, capsys):
+    """--jobs 2: the seeds' baselines train side by side in worker processes, each run's output lands in its
+    log file, and the results equal a one-after-another ablation at the workers' thread count."""
+    import torch
+
+    from vlga.cli import launch_stage
+
+    quick = [*QUICK, "--trainer.limit_test_batches", "1"]
+    parallel = AblationConfig(out=workdir / "par", seeds=2, rows=["no_geometry"], lightning_args=quick,
+                              resamples=50, jobs=2)
+    lines: list[str] = []
+    document = run_ablation(parallel, launch_stage, lines.append)
+    events = [line.split(": ", 1) for line in lines if line.startswith(str(workdir / "par/seed_"))]
+    first_done = next(i for i, (_, what) in enumerate(events) if what.startswith("done"))
+    assert {run for run, what in events[:first_done] if what.startswith("started")} == \
+        {str(workdir / f"par/seed_{s}/baseline") for s in (0, 1)}
+    for seed in (0, 1):
+        for run in ("baseline", "no_geometry"):
+            log = (workdir / f"par/seed_{seed}/{run}/ablation_log.txt").read_text()
+            assert f"par/seed_{seed}/{run}: training" in log and "Trainer" in log
+    assert "Trainer" not in capsys.readouterr().out
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(max(1, (__import__("os").cpu_count() or 1) // 2))
+    try:
+        sequential = run_ablation(AblationConfig(out=workdir / "seq", seeds=2, rows=["no_geometry"],
+                                                 lightning_args=quick, resamples=50), launch_stage)
+    finally:
+        torch.set_num_threads(threads)
+    assert document["rows"] == sequential["rows"]
+    assert document["rows"]["no_geometry"]["per_seed"][0] != document["rows"]["no_geometry"]["per_seed"][1]

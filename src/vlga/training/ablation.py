@@ -50,7 +50,8 @@ class AblationConfig:
     """out: where every run and summary goes; seeds: runs per row (seeds 0..N-1); rows: names under
     configs/ablation/ or YAML paths; overlays: (stage or None for every stage, YAML path) appended to each
     stage's configs; lightning_args: flags given to every fit and test; baseline: train P and A first (the
-    embedded demo has no UniDriveVLA weights); resamples: bootstrap resamplings of the val samples."""
+    embedded demo has no UniDriveVLA weights); resamples: bootstrap resamplings of the val samples; jobs: runs
+    trained at once, each in its own process (see :func:`run_parallel`)."""
 
     out: Path
     seeds: int = 3
@@ -59,16 +60,19 @@ class AblationConfig:
     lightning_args: list[str] = field(default_factory=list)
     baseline: bool = True
     resamples: int = 2000
+    jobs: int = 1
 
 
 @dataclass
 class Run:
-    """One training run: its name within the seed, the stage configs it is built from, extra arguments."""
+    """One training run: its name within the seed, the stage configs it is built from, extra arguments, and
+    the run of the same seed it starts from (None: from the model config's weights)."""
 
     name: str
     configs: list[Path]
     args: list[str]
     evaluate: bool
+    after: str | None = None
 
     def fingerprint(self, out: Path) -> dict:
         """What makes two runs the same: their arguments (``out`` written as ``<out>``, so a moved or
@@ -115,6 +119,8 @@ def check_config(cfg: AblationConfig) -> None:
     """Refuse bad input before anything trains: seeds < 1, unknown rows or stages, missing YAML files."""
     if cfg.seeds < 1:
         raise ConfigError(f"--seeds must be at least 1, got {cfg.seeds}")
+    if cfg.jobs < 1:
+        raise ConfigError(f"--jobs must be at least 1, got {cfg.jobs}")
     if cfg.resamples < 1:
         raise ConfigError(f"--resamples must be at least 1, got {cfg.resamples}")
     if not cfg.rows:
@@ -158,7 +164,7 @@ def plan_seed(cfg: AblationConfig, seed: int) -> list[Run]:
         # schedule overlays such as configs/nuscenes/joint_base.yaml, which name a start of their own.
         configs = [STAGE_FILES["joint"], *overlays("joint"), *([FROM_BASELINE] if start == "baseline" else []), path]
         args = placed(row_name(row)) + (["--model.init_from", str(seed_dir / start)] if start else [])
-        rows.append(Run(row_name(row), configs, args + cfg.lightning_args, evaluate=True))
+        rows.append(Run(row_name(row), configs, args + cfg.lightning_args, evaluate=True, after=start))
         needs |= {start} if start else set()
     runs = []
     if cfg.baseline and needs:
@@ -168,7 +174,8 @@ def plan_seed(cfg: AblationConfig, seed: int) -> list[Run]:
         start = [FROM_BASELINE] if cfg.baseline else []
         init = ["--model.init_from", str(seed_dir / "baseline")] if cfg.baseline else []
         runs.append(Run("geometry", [STAGE_FILES["geometry"], *start, *overlays("geometry")],
-                        placed("geometry") + init + cfg.lightning_args, evaluate=False))
+                        placed("geometry") + init + cfg.lightning_args, evaluate=False,
+                        after="baseline" if cfg.baseline else None))
     return runs + rows
 
 
@@ -238,6 +245,94 @@ def execute(run: Run, seed_dir: Path, launch: Launcher, log: Callable[[str], Non
     return marker
 
 
+LOG_FILE = "ablation_log.txt"
+
+
+def _worker_init(slots, threads: int, gpus: Sequence[str]) -> None:
+    """A pool worker takes a slot number: its share of the CPU threads and, with GPUs, one of them."""
+    slot = slots.get()
+    if gpus:
+        os.environ["CUDA_VISIBLE_DEVICES"] = gpus[slot % len(gpus)]
+    os.environ["OMP_NUM_THREADS"] = str(threads)
+    import torch
+
+    torch.set_num_threads(threads)
+
+
+def _execute_logged(run: Run, seed_dir: Path, launch: Launcher) -> dict:
+    """:func:`execute` in a pool worker, its output (progress bars, warnings) appended to the run's log file."""
+    run_dir = seed_dir / run.name
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with open(run_dir / LOG_FILE, "ab") as sink:
+        saved = os.dup(1), os.dup(2)
+        os.dup2(sink.fileno(), 1)
+        os.dup2(sink.fileno(), 2)
+        try:
+            return execute(run, seed_dir, launch, lambda line: print(line, flush=True))
+        finally:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+
+
+def _visible_gpus() -> list[str]:
+    import torch
+
+    if not torch.cuda.is_available():
+        return []
+    listed = os.environ.get("CUDA_VISIBLE_DEVICES")
+    return [g.strip() for g in listed.split(",") if g.strip()] if listed else \
+        [str(i) for i in range(torch.cuda.device_count())]
+
+
+def run_parallel(plans: Mapping[int, Sequence[Run]], out: Path, jobs: int, launch: Launcher,
+                 log: Callable[[str], None]) -> dict[int, dict[str, dict]]:
+    """Every seed's runs, ``jobs`` at a time, each in a fresh (spawned) process once the run it starts from is
+    done -> seed -> run name -> marker. Each process gets cpu_count // jobs threads and, where there are GPUs,
+    one of them (round-robin); its output goes to ``<run>/ablation_log.txt``. ``launch`` must be picklable (a
+    module-level function). A failed run stops new ones; those running finish, then its error is raised."""
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    context = multiprocessing.get_context("spawn")
+    slots = context.Queue()
+    for slot in range(jobs):
+        slots.put(slot)
+    threads = max(1, (os.cpu_count() or 1) // jobs)
+    markers: dict[int, dict[str, dict]] = {seed: {} for seed in plans}
+    # Earlier stages first, seeds side by side: the baselines of different seeds run together.
+    pending = sorted(((i, seed, run) for seed, runs in plans.items() for i, run in enumerate(runs)),
+                     key=lambda item: (item[0], item[1]))
+    running: dict = {}
+    failure: BaseException | None = None
+    with ProcessPoolExecutor(jobs, mp_context=context, initializer=_worker_init,
+                             initargs=(slots, threads, _visible_gpus())) as pool:
+        while pending or running:
+            ready = [item for item in pending if item[2].after is None or item[2].after in markers[item[1]]]
+            for item in ready[:max(0, jobs - len(running))] if failure is None else []:
+                pending.remove(item)
+                _, seed, run = item
+                log(f"{out / f'seed_{seed}' / run.name}: started (output in {LOG_FILE})")
+                running[pool.submit(_execute_logged, run, out / f"seed_{seed}", launch)] = (seed, run)
+            if not running:
+                break
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                seed, run = running.pop(future)
+                try:
+                    markers[seed][run.name] = future.result()
+                except BaseException as exc:  # noqa: BLE001 - re-raised once the running runs are finished
+                    failure = failure or exc
+                    log(f"{out / f'seed_{seed}' / run.name}: failed ({exc})")
+                    continue
+                wall = " + ".join(f"{k} {v:.0f} s" for k, v in markers[seed][run.name]["wall_s"].items())
+                log(f"{out / f'seed_{seed}' / run.name}: done ({wall})")
+    if failure is not None:
+        raise failure
+    return markers
+
+
 def _claim_out(cfg: AblationConfig) -> None:
     """OUT is new, empty, or an ablation of this config (seeds may grow); anything else is refused."""
     record = {"baseline": cfg.baseline, "overlays": [[s, str(p)] for s, p in cfg.overlays],
@@ -263,10 +358,12 @@ def run_ablation(cfg: AblationConfig, launch: Launcher, log: Callable[[str], Non
     check_config(cfg)
     cfg = dataclasses.replace(cfg, out=Path(os.path.abspath(cfg.out)))
     _claim_out(cfg)
-    markers: dict[int, dict[str, dict]] = {}
-    for seed in range(cfg.seeds):
-        seed_dir = cfg.out / f"seed_{seed}"
-        markers[seed] = {run.name: execute(run, seed_dir, launch, log) for run in plan_seed(cfg, seed)}
+    plans = {seed: plan_seed(cfg, seed) for seed in range(cfg.seeds)}
+    if cfg.jobs == 1:
+        markers = {seed: {run.name: execute(run, cfg.out / f"seed_{seed}", launch, log) for run in runs}
+                   for seed, runs in plans.items()}
+    else:
+        markers = run_parallel(plans, cfg.out, cfg.jobs, launch, log)
     report_dirs = {row_name(r): [cfg.out / f"seed_{s}" / row_name(r) / markers[s][row_name(r)]["report_dir"]
                                  for s in range(cfg.seeds)] for r in cfg.rows}
     evaluations = {row: [Evaluation.from_json(_read_json(d / "planning_samples.json")) for d in dirs]

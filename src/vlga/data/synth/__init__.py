@@ -19,7 +19,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     [--obstacle-scale LOW HIGH] [--random-layout]``."""
     parser = ArgumentParser(prog="vlga synth", description="Write a synthetic nuScenes-format dataset.")
     parser.add_argument("--out", required=True)
-    parser.add_argument("--scenes", type=int, default=8)
+    parser.add_argument("--scenes", type=int, default=SynthConfig.num_scenes,
+                        help=f"scenes (default {SynthConfig.num_scenes}, the demo set's; the last quarter is val, "
+                             f"the demo set's {SynthConfig.val_scenes})")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--keyframes", type=int, default=20)
     parser.add_argument("--kinds", nargs="+", choices=ALL_KINDS, default=list(KINDS),
@@ -35,7 +37,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         num_scenes=args.scenes,
         keyframes_per_scene=args.keyframes,
         seed=args.seed,
-        val_scenes=max(1, args.scenes // 4),
+        val_scenes=SynthConfig.val_scenes if args.scenes == SynthConfig.num_scenes else max(1, args.scenes // 4),
         kinds=tuple(args.kinds),
         obstacle_scale=args.obstacle_scale,
         random_layout=args.random_layout,

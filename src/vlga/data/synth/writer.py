@@ -70,7 +70,9 @@ VISIBILITY_LEVELS = {"1": "v0-40", "2": "v40-60", "3": "v60-80", "4": "v80-100"}
 class SynthConfig:
     """Size and world of the generated set (YAML: ``data.synth``); every field feeds the cache key."""
 
-    num_scenes: int = 8
+    #: The demo set: 21 train scenes (each kind four times or more) and the last 2 for val (stop and
+    #: curve_right). With 6 train scenes the tiny policy did not generalise to the val scenes (issue #14).
+    num_scenes: int = 23
     keyframes_per_scene: int = 20
     seed: int = 0
     image_hw: tuple[int, int] = (224, 400)
