@@ -1,6 +1,7 @@
 """litgpt-style: every YAML under configs/ loads and validates; real-size models build on the meta device
 with the published sizes and the paper's token counts."""
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -131,3 +132,10 @@ def test_paper_token_counts_at_960x544():
     geo = policy.experts["geometry"]
     patches = 6 * (544 // geo.backbone.patch_size) * (960 // geo.backbone.patch_size)
     assert patches == 12_240 and patches // geo.config.unshuffle ** 2 == 3_060
+
+
+def test_privileged_geometry_model_is_the_tiny_model_with_the_oracle_g():
+    tiny, oracle = (load_policy_config(CONFIGS / f"model/{m}.yaml") for m in ("tiny", "tiny_privileged_geometry"))
+    assert oracle.experts["geometry"].type == "privileged_geometry"
+    oracle.experts["geometry"] = dataclasses.replace(oracle.experts["geometry"], type="geometry")
+    assert oracle == tiny

@@ -91,6 +91,10 @@ class GeometryExpert(Expert):
         with torch.no_grad(), autocast:
             return self.backbone(images).float()
 
+    def features(self, batch: Mapping[str, Any], images: Tensor) -> Tensor:
+        """The per-patch features G's tokens are projected from: the frozen backbone's, (B, V, h, w, d_g)."""
+        return self.backbone_features(images)
+
     def embed(self, batch: Mapping[str, Any], upstream: Mapping[str, Mapping[str, Tensor]]) -> Stream:
         images = batch.get("images")
         if images is None or images.ndim != 5 or not images.is_floating_point():
@@ -106,7 +110,7 @@ class GeometryExpert(Expert):
             raise ValueError(
                 f"geometry: batch['images'] has {v} views, config num_views is {self.config.num_views}"
             )
-        grid = unshuffle_grid(self.backbone_features(images), self.config.unshuffle)
+        grid = unshuffle_grid(self.features(batch, images), self.config.unshuffle)
         tokens = self.projector(grid.to(self.projector[0].weight.dtype)) + self.view_embed[:v, None, None]
         grid_hw = (grid.shape[2], grid.shape[3])
         tokens = rearrange(tokens, "b v h w d -> b (v h w) d")

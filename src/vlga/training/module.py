@@ -17,6 +17,7 @@ from vlga.atomic import atomic_write_bytes
 from vlga.checkpoints import CheckpointError, external_prefixes, load_weights
 from vlga.config import from_dict
 from vlga.heads.baselines import constant_velocity_baseline
+from vlga.metrics.planning import SETTING_OF_SOURCE
 from vlga.policy import PolicyConfig, VLGAPolicy
 from vlga.sharding import shard_policy
 from vlga.training.callbacks import EMA
@@ -25,9 +26,7 @@ from vlga.training.optim import OptimizerConfig, build_optimizer
 from vlga.training.stage import Stage
 from vlga.weights import TensorInfo
 
-EGO_SOURCES = ("gt", "predicted")
-#: The report's name of each ego-status source.
-_SETTING = {"gt": "with ego status", "predicted": "without ego status"}
+EGO_SOURCES = tuple(SETTING_OF_SOURCE)
 
 
 @dataclass
@@ -177,7 +176,7 @@ class VLGAModule(pl.LightningModule):
         evaluation = self._evaluation
         evaluation.add_samples(batch["sample_token"], batch.get("scene_description"))
         for source in self.eval_ego_sources:
-            setting = _SETTING[source]
+            setting = SETTING_OF_SOURCE[source]
             evaluation.add("policy", setting, self.plan(batch, source), batch)
             evaluation.add("constant_velocity", setting, constant_velocity_baseline(batch, source), batch)
             evaluation.add("standing_still", setting, torch.zeros_like(batch["ego_fut_traj"]), batch)
@@ -192,7 +191,7 @@ class VLGAModule(pl.LightningModule):
             evaluation = merge(parts)
         results = evaluation.results("policy")
         for label, per_protocol in results.items():
-            source = next(s for s, name in _SETTING.items() if name == label)
+            source = next(s for s, name in SETTING_OF_SOURCE.items() if name == label)
             for protocol, values in per_protocol.items():
                 for k, v in values.items():
                     self.log(f"test/{source}/{protocol}/{k}", v, sync_dist=False)

@@ -1,0 +1,30 @@
+# The tiny model (tiny.yaml) with the ablation's oracle G (vlga.experts.privileged_geometry): G's tokens come from
+# the GT LiDAR pointmap, not DVGT-2. Used by configs/ablation/privileged_geometry.yaml; not a deployable policy.
+mot:
+  attention_backend: sdpa
+planner: action
+experts:
+  understanding:
+    type: understanding
+    config: {preset: qwen3_vl_tiny}
+  perception:
+    type: unidrivevla_perception
+    config: {hidden_size: 32, intermediate_size: 64, num_layers: 2, num_heads: 4, num_kv_heads: 2, head_dim: 16,
+             sees: [understanding],
+             # U's vision tower is 32 wide with one DeepStack index: two raw levels. 5-point map polylines (20
+             # in UniDriveVLA) keep the map branch's 5 × 5 heights × 3 key points cheap on a CPU.
+             front_end: {embed_dims: 32, num_groups: 4, vision_dim: 32, num_levels: 2, num_det: 16, num_map: 8,
+                         num_occ: 16, map_points: 5, num_layers: 2, num_stage1_layers: 1,
+                         status_dims: 9}}
+  geometry:
+    type: privileged_geometry   # the only difference from tiny.yaml
+    config: {hidden_size: 64, intermediate_size: 128, num_layers: 2, num_heads: 4, num_kv_heads: 2, head_dim: 16,
+             sees: [understanding, perception], backbone: {type: dvgt2, config: {preset: tiny}}, unshuffle: 2,
+             decoder: {num_layers: 2, num_heads: 4, ffn_ratio: 4, head_hidden_size: 64}}
+  action:
+    type: unidrivevla_action
+    config: {hidden_size: 32, intermediate_size: 64, num_layers: 2, num_heads: 4, num_kv_heads: 2, head_dim: 16,
+             sees: [understanding, perception, geometry], num_sample_steps: 10,
+             # 9: UniDriveVLA's status with the ego velocity (its nuScenes configs take 6 and leave the speed to
+             # the past trajectory, which its trained VLM reads from the prompt; this random U cannot).
+             status_dims: 9}
