@@ -155,4 +155,7 @@ def test_parallel_jobs_match_one_after_another(workdir, capsys):
     finally:
         torch.set_num_threads(threads)
     assert document["rows"] == sequential["rows"]
+    again: list[str] = []
+    assert run_ablation(parallel, launch_stage, again.append)["rows"] == document["rows"]
+    assert sum("done, reused" in line for line in again) == 4 and not any("started" in line for line in again)
     assert document["rows"]["no_geometry"]["per_seed"][0] != document["rows"]["no_geometry"]["per_seed"][1]

@@ -309,8 +309,15 @@ def run_parallel(plans: Mapping[int, Sequence[Run]], out: Path, jobs: int, launc
     with ProcessPoolExecutor(jobs, mp_context=context, initializer=_worker_init,
                              initargs=(slots, threads, _visible_gpus())) as pool:
         while pending or running:
-            ready = [item for item in pending if item[2].after is None or item[2].after in markers[item[1]]]
-            for item in ready[:max(0, jobs - len(running))] if failure is None else []:
+            ready = [item for item in pending if failure is None
+                     and (item[2].after is None or item[2].after in markers[item[1]])]
+            reused = [item for item in ready if (out / f"seed_{item[1]}" / item[2].name / MARKER).exists()]
+            for _, seed, run in reused:  # finished earlier: checked and reported here, no worker needed
+                markers[seed][run.name] = execute(run, out / f"seed_{seed}", launch, log)
+            pending = [item for item in pending if item not in reused]
+            if reused:
+                continue  # the runs that start from them may be ready now
+            for item in ready[:max(0, jobs - len(running))]:
                 pending.remove(item)
                 _, seed, run = item
                 log(f"{out / f'seed_{seed}' / run.name}: started (output in {LOG_FILE})")
