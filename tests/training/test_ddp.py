@@ -11,7 +11,7 @@ from vlga.cli import build_cli
 
 def run(workdir, name, *extra):
     # The 8-scene set the tolerances below were measured on: over 3 AdamW steps (sign-like updates) the cosine
-    # depends on which samples the 3 batches hold (0.88 for one head on the 23-scene demo set's first batches).
+    # depends on which samples the 3 batches hold (0.879 for one head on the 23-scene demo set's first batches).
     cmd = [sys.executable, "-m", "vlga.cli", "fit", "--config", "configs/geometry_stage.yaml",
            *fast("--trainer.limit_train_batches", "3", "--trainer.limit_val_batches", "0"),
            "--data.synth", "{num_scenes: 8}",
@@ -34,8 +34,8 @@ def test_two_process_ddp_matches_single_process(workdir):
         assert torch.equal(ddp[k], single[k]), f"{k}: {ddp[k]} under DDP, {single[k]} in one process"
     trained = [k for k in changed if single[k].is_floating_point()]
     assert trained, "the single-process run did not train"
-    # The ranks' pointmap losses share one normaliser (tests/heads/test_pointmap_loss_ranks.py); reduction order
-    # and Adam's sign-like first steps on near-zero gradients keep the weights close but not bitwise equal.
+    # Per-rank means of the masked pointmap loss differ slightly from one global mean; Adam then takes
+    # steps of the same size in nearly the same direction, so the weights agree closely but not bitwise.
     for k in trained:
         step_single = single[k] - start[k]
         step_ddp = ddp[k] - start[k]
