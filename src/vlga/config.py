@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import types
 import typing
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -79,6 +80,8 @@ def from_dict(cls: type[T], data: Mapping[str, Any] | None, where: str) -> T:
 def _coerce(tp: Any, value: Any, where: str) -> Any:
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        return _coerce_union(args, value, where)
     if dataclasses.is_dataclass(tp) and isinstance(value, Mapping):
         return from_dict(tp, value, where)
     if origin is dict and isinstance(value, Mapping) and len(args) == 2:
@@ -89,9 +92,33 @@ def _coerce(tp: Any, value: Any, where: str) -> Any:
         return tuple(items) if origin is tuple else items
     if tp is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
-    if tp in (int, float, str, bool) and not isinstance(value, tp):
+    # bool is an int subclass in Python; `steps: true` is a typo, not 1.
+    if tp in (int, float, str, bool) and (not isinstance(value, tp) or (tp is not bool and isinstance(value, bool))):
         raise ConfigError(f"{where}: expected {tp.__name__}, got {type(value).__name__} {value!r}")
     return value
+
+
+def _coerce_union(args: tuple[Any, ...], value: Any, where: str) -> Any:
+    """``X | None`` and other unions: None where the union allows it, else the first arm that takes the value."""
+    if value is None:
+        if type(None) in args:
+            return None
+        raise ConfigError(f"{where}: expected {_union_name(args)}, got null")
+    errors = []
+    for arm in args:
+        if arm is type(None):
+            continue
+        try:
+            return _coerce(arm, value, where)
+        except ConfigError as exc:
+            errors.append(exc)
+    if len(errors) == 1:
+        raise errors[0]
+    raise ConfigError(f"{where}: expected {_union_name(args)}, got {type(value).__name__} {value!r}")
+
+
+def _union_name(args: tuple[Any, ...]) -> str:
+    return " or ".join("null" if a is type(None) else getattr(a, "__name__", str(a)) for a in args)
 
 
 def resolve_preset(block: Mapping[str, Any] | None, presets: Mapping[str, Mapping[str, Any]],
