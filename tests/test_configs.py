@@ -112,15 +112,19 @@ def count(module) -> int:
     return sum(p.numel() for p in module.parameters())
 
 
-@pytest.mark.parametrize("name, qwen_total, text_hidden", [("vlga_base.yaml", 2_127_532_032, 2048),
-                                                            ("vlga_large.yaml", 8_767_123_696, 4096)])
-def test_real_sizes_on_meta_device(name, qwen_total, text_hidden):
+@pytest.mark.parametrize("name, qwen_total, text_hidden, vocab_matrices",
+                         [("vlga_base.yaml", 2_127_532_032, 2048, 1), ("vlga_large.yaml", 8_767_123_696, 4096, 2)])
+def test_real_sizes_on_meta_device(name, qwen_total, text_hidden, vocab_matrices):
     policy = meta_policy(name)
     u, g = policy.experts["understanding"], policy.experts["geometry"]
-    # Published Qwen3-VL-2B / 8B-Instruct totals (vision tower + text decoder + head), within 1 %.
-    assert abs(count(u) - qwen_total) / qwen_total < 0.01
+    # Published Qwen3-VL-2B / 8B-Instruct totals (vision tower + text decoder + head), exactly, less the
+    # vocabulary rows UniDriveVLA's resize to its tokenizer drops (151,936 padded rows -> 151,669 tokens + 6 view
+    # tokens) from the token embedding and, where it is not tied to it (8B), from the LM head.
+    dropped_rows = 151_936 - u.config.vocab_size
+    assert dropped_rows == 261
+    assert count(u) == qwen_total - dropped_rows * text_hidden * vocab_matrices
     # Published DVGT-2 aggregator + DINOv3 ViT-L/16 encoder (its heads are not used by VLGA).
-    assert abs(count(g.backbone) - 1_210_261_504) / 1_210_261_504 < 0.01
+    assert count(g.backbone) == 1_210_261_504
     assert u.config.hidden_size == text_hidden == g.config.hidden_size  # G sized to d_VLM (App. A)
 
 

@@ -76,7 +76,7 @@ def test_forwards_alone_and_is_unaffected_by_a_later_expert(name):
     assert not torch.allclose(out2["observer"], out["observer"])
 
 
-def test_gradient_checkpointing_changes_nothing(name):
+def test_gradient_checkpointing_recomputes_the_layers_and_changes_nothing(name):
     expert = build_alone(name)
     mot = MoT({name: expert}, MoTConfig())
     g = torch.Generator().manual_seed(1)
@@ -86,11 +86,28 @@ def test_gradient_checkpointing_changes_nothing(name):
     with torch.no_grad():
         stream = expert.embed(batch, upstream)
     trainable = [p for n, p in expert.named_parameters() if n.startswith("layers.")]
-    plain = mot({name: stream}).hidden[name][stream.valid].square().mean()
-    grads = torch.autograd.grad(plain, trainable, allow_unused=True)
+    # Calls of the layers' leaf modules, split into those of the forward and those of the backward.
+    calls = {"forward": 0, "backward": 0}
+    phase = ["forward"]
+    leaves = [m for m in expert.layers.modules() if not list(m.children())]
+    hooks = [m.register_forward_pre_hook(lambda *_: calls.__setitem__(phase[0], calls[phase[0]] + 1))
+             for m in leaves]
+
+    def loss_and_grads():
+        calls.update(forward=0, backward=0)
+        phase[0] = "forward"
+        loss = mot({name: stream}).hidden[name][stream.valid].square().mean()
+        phase[0] = "backward"
+        return loss, torch.autograd.grad(loss, trainable, allow_unused=True), dict(calls)
+
+    plain, grads, plain_calls = loss_and_grads()
     expert.config.gradient_checkpointing = True
-    ckpt = mot({name: stream}).hidden[name][stream.valid].square().mean()
-    grads2 = torch.autograd.grad(ckpt, trainable, allow_unused=True)
+    ckpt, grads2, ckpt_calls = loss_and_grads()
+    for h in hooks:
+        h.remove()
+    assert plain_calls == {"forward": ckpt_calls["forward"], "backward": 0} and plain_calls["forward"] > 0
+    # Non-reentrant checkpointing reruns every checkpointed call once while back-propagating.
+    assert ckpt_calls["backward"] == ckpt_calls["forward"], ckpt_calls
     torch.testing.assert_close(ckpt, plain)
     for a, b in zip(grads, grads2):
         if a is not None:

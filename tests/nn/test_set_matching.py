@@ -22,6 +22,25 @@ def test_hungarian_prefers_the_global_optimum_over_greedy():
     assert dict(zip(g.tolist(), q.tolist())) == {0: 1, 1: 0}
 
 
+def _focal_by_hand(logit: float, target: int, alpha: float = 0.25, gamma: float = 2.0) -> float:
+    """Lin et al. 2017, eq. 5: FL(p_t) = -alpha_t (1 - p_t)^gamma log(p_t), in plain floats."""
+    p = 1.0 / (1.0 + math.exp(-logit))
+    p_t, alpha_t = (p, alpha) if target == 1 else (1.0 - p, 1.0 - alpha)
+    return -alpha_t * (1.0 - p_t) ** gamma * math.log(p_t)
+
+
+@pytest.mark.parametrize("alpha, gamma", [(0.25, 2.0), (0.5, 0.0), (0.9, 3.0)])
+def test_focal_loss_equals_the_papers_formula(alpha, gamma):
+    logits = [-4.0, -1.0, 0.0, 0.5, 2.0, 6.0]
+    for target in (0, 1):
+        got = sigmoid_focal_loss(torch.tensor(logits, dtype=torch.float64),
+                                 torch.full((len(logits),), float(target), dtype=torch.float64), alpha, gamma)
+        want = [_focal_by_hand(x, target, alpha, gamma) for x in logits]
+        assert got.tolist() == pytest.approx(want, rel=1e-12)
+    # gamma = 0, alpha = 0.5 is half the binary cross-entropy: log 2 / 2 at logit 0.
+    assert _focal_by_hand(0.0, 1, 0.5, 0.0) == pytest.approx(math.log(2) / 2)
+
+
 def test_focal_cost_is_the_difference_of_focal_losses():
     logits = torch.randn(5, 4)
     labels = torch.tensor([2, 0])
@@ -47,10 +66,8 @@ def test_set_loss_is_zero_for_a_permuted_exact_prediction_and_exact_for_an_offse
     preds[0, 0, 0] += 1.0
     assert set_loss(logits, preds, labels, gt, mask, 0.0, 1.0, box_residual).item() == pytest.approx(0.5)
     # Classification part: focal of all-zero logits with two positives, over two objects.
-    expected = (
-        sigmoid_focal_loss(torch.zeros(1), torch.ones(1)) * 2
-        + sigmoid_focal_loss(torch.zeros(1), torch.zeros(1)) * (4 * 5 - 2)
-    ).item() / 2
+    # At logit 0 (p = 1/2): 0.25 * (1/2)^2 * log 2 per positive, 0.75 * (1/2)^2 * log 2 per negative.
+    expected = (2 * 0.25 + (4 * 5 - 2) * 0.75) * 0.25 * math.log(2) / 2
     assert set_loss(logits, preds, labels, gt, mask, 1.0, 0.0).item() == pytest.approx(expected, rel=1e-5)
 
 

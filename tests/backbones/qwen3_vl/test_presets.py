@@ -23,7 +23,7 @@ def build_on_meta(name):
 def test_parameter_count_matches_the_published_model(name):
     expert = build_on_meta(name)
     count = sum(p.numel() for p in expert.parameters())
-    assert abs(count - PUBLISHED[name]) <= 0.01 * PUBLISHED[name], f"{name}: {count:,} parameters"
+    assert count == PUBLISHED[name], f"{name}: {count:,} parameters"
 
 
 @pytest.mark.parametrize("name", sorted(PUBLISHED))
