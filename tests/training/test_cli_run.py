@@ -41,7 +41,7 @@ def test_fit_test_export_round_trip(workdir, capsys):
     assert (ckpt.parent / "planning_metrics.csv").exists()
     # the reference planners on the same samples, scored by PlanningMetrics here from the batch itself
     from vlga.data.datamodule import NuScenesDataModule
-    from vlga.heads.baselines import constant_velocity_plan
+    from vlga.metrics.baselines import constant_velocity_plan
     from vlga.metrics import PlanningMetrics
 
     assert "| constant velocity | with ego status |" in out and "| standing still | without ego status |" in out

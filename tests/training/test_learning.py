@@ -6,7 +6,7 @@ import torch
 
 from vlga.checkpoints import load_weights
 from vlga.cli import build_cli
-from vlga.heads.baselines import constant_velocity_plan
+from vlga.metrics.baselines import constant_velocity_plan
 from vlga.metrics import PlanningMetrics
 
 

@@ -7,7 +7,7 @@ from torch import Tensor
 from vlga.closed_loop.agent import VLGAAgent
 from vlga.closed_loop.config import AgentConfig, load_agent_config
 from vlga.closed_loop.planner import Planner
-from vlga.heads.baselines import constant_velocity_plan
+from vlga.metrics.baselines import constant_velocity_plan
 
 #: What ``ConstantVelocityAgent.setup("")`` uses: measured speed, the synthetic rig's GNSS mount, CPU.
 CONSTANT_VELOCITY_CONFIG = AgentConfig(checkpoint="", ego_status_source="sensors", dtype="float32",

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vlga.conventions.depth import DEPTH_RANGE_M
 from vlga.data.geometry import transform_points
 
 
@@ -22,7 +23,7 @@ def project_pointmap(
     lidar_to_cam: np.ndarray,
     k: np.ndarray,
     image_hw: tuple[int, int],
-    depth_range_m: tuple[float, float] = (0.5, 80.0),
+    depth_range_m: tuple[float, float] = DEPTH_RANGE_M,
 ) -> SparsePointmap:
     """(N, 3) points (current LIDAR_TOP) -> the pixels they hit in a camera, nearest point winning.
 

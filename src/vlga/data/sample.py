@@ -7,15 +7,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vlga.conventions.depth import DEPTH_RANGE_M
 from vlga.conventions.horizon import NUM_FUTURE_STEPS, NUM_PAST_STEPS
 from vlga.data.geometry import invert_pose
 from vlga.data.images import scale_intrinsics
 from vlga.data.pointmap import project_pointmap
 from vlga.data.source import CameraView, SampleSource
 from vlga.data.targets import agent_targets, driving_command
-
-#: Camera depths a GT pointmap keeps, metres.
-DEPTH_RANGE_M = (0.5, 80.0)
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ from torch import Tensor, nn
 
 from vlga import backbones
 from vlga.backbones import BackboneSpec
+from vlga.conventions.depth import DEPTH_RANGE_M
 from vlga.conventions.rig import CAMERAS
 from vlga.experts.base import Expert, ExpertConfig, Stream
 from vlga.heads.pointmap import PointmapDecoder, PointmapDecoderConfig
@@ -35,6 +36,8 @@ class GeometryConfig(ExpertConfig):
     upsamples by patch_size·unshuffle/s. Default 1: App. A pixel-shuffles the decoder to pixels, and pooled GT
     averages foreground and background depths at object edges into points in free space.
     b_floor_m: floor on the confidence scale b; 1 cm, below the LiDAR GT's own noise.
+    min_depth_m / max_depth_m: camera depths of the GT pixels the loss counts (default the range the data
+    writes pointmaps for, :data:`vlga.conventions.depth.DEPTH_RANGE_M`; a narrower range masks more out).
     """
 
     sees: list[str] = field(default_factory=lambda: ["understanding", "perception"])
@@ -45,8 +48,8 @@ class GeometryConfig(ExpertConfig):
     decoder: PointmapDecoderConfig = field(default_factory=PointmapDecoderConfig)
     supervision_stride: int = 1
     b_floor_m: float = 0.01
-    min_depth_m: float = 0.5
-    max_depth_m: float = 80.0
+    min_depth_m: float = DEPTH_RANGE_M[0]
+    max_depth_m: float = DEPTH_RANGE_M[1]
 
 
 class GeometryExpert(Expert):

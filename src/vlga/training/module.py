@@ -16,7 +16,7 @@ from vlga import weights
 from vlga.atomic import atomic_write_bytes
 from vlga.checkpoints import CheckpointError, external_prefixes, load_weights
 from vlga.config import from_dict
-from vlga.heads.baselines import constant_velocity_baseline
+from vlga.metrics.baselines import constant_velocity_baseline
 from vlga.metrics.planning import SETTING_OF_SOURCE
 from vlga.policy import PolicyConfig, VLGAPolicy
 from vlga.sharding import shard_policy

@@ -1,4 +1,4 @@
-"""Reference planners the trained policy must beat."""
+"""Reference planners the trained policy must beat, scored by the same metric code on the same samples."""
 
 from __future__ import annotations
 

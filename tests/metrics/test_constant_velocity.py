@@ -1,6 +1,6 @@
 import torch
 
-from vlga.heads.baselines import constant_velocity_plan
+from vlga.metrics.baselines import constant_velocity_plan
 
 
 def test_constant_velocity_plan():
