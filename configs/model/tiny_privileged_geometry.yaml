@@ -6,7 +6,9 @@ planner: action
 experts:
   understanding:
     type: understanding
-    config: {preset: qwen3_vl_tiny}
+    # history_layout batch (here and in A): the demo is trained from scratch on the batch's past (-2.0 ...
+    # -0.5 s); converted UniDriveVLA weights take the default, UniDriveVLA's -1.5 ... 0 s.
+    config: {preset: qwen3_vl_tiny, history_layout: batch}
   perception:
     type: unidrivevla_perception
     config: {hidden_size: 32, intermediate_size: 64, num_layers: 2, num_heads: 4, num_kv_heads: 2, head_dim: 16,
@@ -27,4 +29,4 @@ experts:
              sees: [understanding, perception, geometry], num_sample_steps: 10,
              # 9: UniDriveVLA's status with the ego velocity (its nuScenes configs take 6 and leave the speed to
              # the past trajectory, which its trained VLM reads from the prompt; this random U cannot).
-             status_dims: 9}
+             status_dims: 9, history_layout: batch}

@@ -17,6 +17,7 @@ from vlga.config import ConfigError
 from vlga.data.bench2drive import Bench2DriveDataset
 from vlga.data.bench2drive.synth import SynthRoute, write_synth_route
 from vlga.data.collate import collate_samples
+from vlga.experts.unidrivevla_action import HistoryStep
 
 # The look-alike control is asserted here; tests/closed_loop/test_control.py covers the real one.
 pytestmark = pytest.mark.usefixtures("without_carla")
@@ -103,6 +104,21 @@ def test_past_waypoints_accumulate(tmp_path, monkeypatch):
     batch = planner.calls[1][0]
     assert batch["ego_past_mask"][0].tolist() == [False, False, False, True]
     np.testing.assert_allclose(batch["ego_past_traj"][0, 3].numpy(), [0.0, -2.5], atol=1e-4)
+
+
+def test_converted_unidrivevla_weights_get_the_past_the_dataset_gives_them(tmp_path, monkeypatch):
+    # 5 m/s straight ahead. A nuScenes keyframe with one earlier keyframe, or four, gets UniDriveVLA's
+    # -1.5 ... 0 s history at 2.5 m a step (tests/data/test_unidrivevla_history.py is its golden); so must
+    # the agent, from its first past position on (before it the dataset reads the next keyframe; the agent
+    # has none).
+    agent, planner = _agent(tmp_path, monkeypatch, STRAIGHT, AHEAD)
+    history = HistoryStep("unidrivevla")
+    expected = torch.tensor([[[0.0, -7.5], [0.0, -5.0], [0.0, -2.5], [0.0, 0.0]]])
+    for k in range(5):
+        agent.run_step(_input(_world(2.5 * k, 0.0)), 0.5 * k)
+    for k in (1, 4):
+        torch.testing.assert_close(history(planner.calls[k][0])["hist_traj"], expected, atol=1e-3, rtol=0)
+    torch.testing.assert_close(history(planner.calls[0][0])["hist_traj"], torch.zeros(1, 4, 2))
 
 
 def test_right_plan_steers_right(tmp_path, monkeypatch):

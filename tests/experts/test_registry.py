@@ -50,9 +50,10 @@ def test_yaml_config_uses_the_installed_plugin(with_plugin, tmp_path):
         "understanding": tiny["experts"]["understanding"],
         "memory": {"type": "route_memory", "config": {"hidden_size": 24, "intermediate_size": 48, "num_queries": 3,
                                                       "sees": ["understanding"], **heads}},
-        # vlga's own action expert, without the UniDriveVLA one's status size.
+        # vlga's own action expert, without the UniDriveVLA one's status size and history layout.
         "action": {"type": "action", "config": {**{k: v for k, v in tiny["experts"]["action"]["config"].items()
-                                                   if k != "status_dims"}, "sees": ["understanding", "memory"]}},
+                                                   if k not in ("status_dims", "history_layout")},
+                                                "sees": ["understanding", "memory"]}},
     }
     path = tmp_path / "with_plugin.yaml"
     path.write_text(yaml.safe_dump(tiny, sort_keys=False))

@@ -13,7 +13,8 @@ from vlga.text.tokenizer import demo_tokenizer
 
 @pytest.fixture(scope="module")
 def processor():
-    return PromptProcessor(demo_tokenizer(), VIEW_TOKENS, factor=32)
+    """Shows ``ego_past_traj`` as given, so rows' pasts are the prompts' (the UniDriveVLA layout: below)."""
+    return PromptProcessor(demo_tokenizer(), VIEW_TOKENS, factor=32, history_layout="batch")
 
 
 def raw(commands, pasts, hw=(64, 96)):
@@ -60,3 +61,12 @@ def test_survives_pickling_for_loader_workers(processor):
     batch = raw([0, 2], [[[1.0, 2.0]] * 4] * 2)
     again = pickle.loads(pickle.dumps(processor))
     assert torch.equal(again(batch)["input_ids"], processor(batch)["input_ids"])
+
+
+def test_by_default_the_prompt_shows_unidrivevlas_past_from_minus_1_5_to_0_s():
+    past = [[0.1, -8.0], [0.2, -6.0], [0.3, -4.0], [0.4, -2.0]]  # -2.0 ... -0.5 s, all valid
+    out = PromptProcessor(demo_tokenizer(), VIEW_TOKENS, factor=32)(raw([2], [past]))
+    text = demo_tokenizer().decode(out["input_ids"][0].tolist())
+    assert "[PT_HIST, (+000.20, -006.00), (+000.30, -004.00), (+000.40, -002.00), (+000.00, +000.00)]" in text
+    with pytest.raises(ValueError, match="history_layout: expected one of unidrivevla, batch, got 'vlga'"):
+        PromptProcessor(demo_tokenizer(), VIEW_TOKENS, factor=32, history_layout="vlga")

@@ -40,7 +40,9 @@ class UnderstandingConfig(ExpertConfig):
     rope_theta / mrope_section: the decoder's M-RoPE; the MoT applies it to every stream. checkpoint: a
     Hugging Face Qwen3-VL directory, loaded at construction (the architecture fields must match it; see
     :func:`load_qwen3_vl`). tokenizer: a tokenizer.json; default the checkpoint's, else the generated demo.
-    view_tokens: tags in prompt order; view_order: batch view shown at each prompt slot.
+    view_tokens: tags in prompt order; view_order: batch view shown at each prompt slot. history_layout: the
+    past the prompt shows (vlga.conventions.history): ``unidrivevla``, UniDriveVLA's -1.5 ... 0 s, which its
+    checkpoints were trained on; ``batch``, ``ego_past_traj`` as it is (the tiny demo's).
     """
 
     pattern: str = "causal"
@@ -54,6 +56,7 @@ class UnderstandingConfig(ExpertConfig):
     num_views: int = len(CAMERAS)
     view_tokens: list[str] = field(default_factory=lambda: list(VIEW_TOKENS))
     view_order: list[int] = field(default_factory=lambda: list(VIEW_ORDER))
+    history_layout: str = "unidrivevla"
     compute_logits: bool = False
 
 
@@ -82,7 +85,8 @@ class UnderstandingExpert(Expert):
                             else nn.Linear(config.hidden_size, config.vocab_size, bias=False))
             self.visual = Qwen3VLVisionTower(config.vision)
         self.tokenizer = self._tokenizer(config)
-        self.processor = PromptProcessor(self.tokenizer, config.view_tokens, config.vision.factor)
+        self.processor = PromptProcessor(self.tokenizer, config.view_tokens, config.vision.factor,
+                                         config.history_layout)
         top = max(self.tokenizer.get_vocab_size(with_added_tokens=True),
                   max(self.processor.prompt.view_ids) + 1)
         if top > config.vocab_size:

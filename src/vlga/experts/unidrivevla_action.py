@@ -4,8 +4,10 @@ Tokens [history], status, 6 actions (``QwenVL3APlanningHead.embed_suffix``): the
 one-hot command and the 6-d ego status (GT, or P's prediction in the without-ego-status protocol); each action
 token fuses its noisy normalised delta with the flow time by concat + MLP. Visibility inside the stream follows
 UniDriveVLA's inference mask: the history token sees itself, the others see the whole stream (block-causal
-segments 0 | 1 1 …). Targets are per-step deltas normalised with fixed statistics (nuScenes: μ = [0.0233, 2.2707],
-σ = [0.3427, 1.8668] m); the loss is Min-SNR(γ = 5)-weighted flow matching + 0.5 × waypoint MSE.
+segments 0 | 1 1 …). The history token reads ``hist_traj`` (B, 4, 2), which this expert's data-side step
+adds (UniDriveVLA's past at -1.5 … 0 s for converted weights, vlga.conventions.history). Targets are
+per-step deltas normalised with fixed statistics (nuScenes: μ = [0.0233, 2.2707], σ = [0.3427, 1.8668] m); the
+loss is Min-SNR(γ = 5)-weighted flow matching + 0.5 × waypoint MSE.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from vlga.backbones.unidrivevla.ego_status import (
     ego_status_from_batch,
     example_status_inputs,
 )
+from vlga.conventions.history import check_history_layout, history_from_batch
 from vlga.conventions.horizon import NUM_COMMANDS
 from vlga.experts.action import X_T, ActionConfig, ActionExpert, T, require
 from vlga.experts.base import Expert, StepFn, Stream
@@ -34,10 +37,22 @@ from vlga.heads.waypoints import waypoints_to_deltas
 from vlga.nn.flow_matching import euler_sample, training_point
 
 
+@dataclass(frozen=True)
+class HistoryStep:
+    """The data-side step: batch -> the same batch plus ``hist_traj`` (B, 4, 2) m, the past in ``layout``."""
+
+    layout: str
+
+    def __call__(self, batch: Mapping[str, Any]) -> dict[str, Any]:
+        return {**batch, "hist_traj": history_from_batch(batch, self.layout)}
+
+
 @dataclass
 class UniDriveVLAActionConfig(ActionConfig):
     """The flow-time and sampling fields of :class:`ActionConfig`, plus: history_token: a token for the past
-    waypoints (nuScenes model; its Bench2Drive model has none).
+    waypoints (nuScenes model; its Bench2Drive model has none). history_layout: the past it reads
+    (vlga.conventions.history): ``unidrivevla``, UniDriveVLA's -1.5 … 0 s, which its weights were trained on;
+    ``batch``, ``ego_past_traj`` as it is (the tiny demo's).
     command_key / num_commands: the batch key of the navigation command and its classes (3; Bench2Drive: 6,
     ``command_b2d``). delta_mean / delta_std: fixed normalisation of the per-step deltas, metres (Bench2Drive:
     [-0.0222, 2.0249] / [0.6720, 1.8586]). min_snr_gamma, waypoint_loss_weight, waypoint_grad_window: the loss.
@@ -50,6 +65,7 @@ class UniDriveVLAActionConfig(ActionConfig):
 
     pattern: str = "block_causal"
     history_token: bool = True
+    history_layout: str = "unidrivevla"
     command_key: str = "command"
     num_commands: int = NUM_COMMANDS
     status_dims: int = STATUS_DIMS
@@ -71,7 +87,10 @@ class UniDriveVLAActionExpert(Expert):
         if config.pattern != "block_causal":
             raise ValueError("action: UniDriveVLA's action stream is block_causal (history | status + actions)")
         check_layout(config.status_layout, "action.status_layout", config.status_dims, "action.status_dims")
+        check_history_layout(config.history_layout, "action.history_layout")
         super().__init__(config)
+        if config.history_token:
+            self.processor = HistoryStep(config.history_layout)
         self.ego_status_source = config.ego_status_source
         self._check_source(self.ego_status_source)
         history = 2 * config.num_past_steps if config.history_token else None
@@ -127,8 +146,8 @@ class UniDriveVLAActionExpert(Expert):
             extras = {"noise": noise, "actions": actions, "x_t": x_t, "t": t}
         history = None
         if c.history_token:
-            require(batch, ("ego_past_traj",), "the history token")
-            history = batch["ego_past_traj"].float().flatten(1)
+            require(batch, ("hist_traj",), "the history token (the policy's processor adds it)")
+            history = batch["hist_traj"].float().flatten(1)
         tokens = self.tokens(x_t.float(), t.float(), self.status(batch, upstream), history)
         b, n = tokens.shape[:2]
         segment = torch.ones(b, n, dtype=torch.long, device=tokens.device)
@@ -169,10 +188,11 @@ class UniDriveVLAActionExpert(Expert):
         past = torch.stack([torch.zeros(b, past_s.numel()), 5.0 * past_s.expand(b, -1)], dim=-1)
         fut_mask = torch.ones(b, s, dtype=torch.bool)
         fut_mask[:, -1] = False
-        return {
+        batch = {
             "ego_fut_traj": fut, "ego_fut_mask": fut_mask, "ego_past_traj": past,
             "ego_accel": 0.1 * torch.randn(b, 2, generator=generator),
             "ego_yaw_rate": 0.01 * torch.randn(b, generator=generator),
             c.command_key: torch.randint(0, c.num_commands, (b,), generator=generator),
             **example_status_inputs(b, generator, c.status_layout, c.status_dims),
         }
+        return self.processor(batch) if self.processor is not None else batch

@@ -35,7 +35,7 @@ def golden_batch(golden) -> dict:
     return {
         "images": torch.zeros(B, VIEWS, 3, 64, 96), "intrinsics": g["intrinsics"], "cam_to_lidar": g["cam_to_lidar"],
         "command": g["command_onehot"].argmax(-1), "ego_accel": g["ego_accel"], "ego_yaw_rate": g["ego_yaw_rate"],
-        "ego_past_traj": g["hist_traj"],
+        "hist_traj": g["hist_traj"],  # UniDriveVLA's own input to its history token
     }
 
 
