@@ -81,8 +81,8 @@ class VLGAAgent(AutonomousAgent):
         self.metric_info = self._metric_recorder()
 
     def _load_planner(self) -> Planner:
-        """The trained policy the config names; a baseline agent overrides this."""
-        return load_planner(self.cfg.planner_config, self.cfg.checkpoint)
+        """The trained policy the config names, on the config's device; a baseline agent overrides this."""
+        return load_planner(self.cfg.planner_config, self.cfg.checkpoint, self.device)
 
     def _metric_recorder(self) -> MetricInfoRecorder | None:
         """``<metric_dir or $SAVE_PATH>/<save name>/metric_info.json``; None when neither is set."""

@@ -6,6 +6,7 @@ Example::
     planner_config: configs/model/vlga_base.yaml    # relative paths are relative to this file
     ego_status_source: none                   # sensors | none | predicted
     dtype: bfloat16                           # bfloat16 | float32
+    device: cuda                              # one this machine has: cuda, cuda:1, cpu
     rig: bench2drive                          # bench2drive | synth (vlga.closed_loop.rigs.RIGS)
     controller: {turn: {kp: 0.75, ki: 0.75, kd: 0.3, window: 40}, aim_rule: segment_midpoint,
                  max_speed_mps: 5.0}         # the zoo's UniAD agent's throttle cut; VAD's is none (null)
@@ -17,6 +18,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import torch
 import yaml
 
 from vlga.closed_loop.pid import AIM_RULES, ControllerConfig
@@ -33,6 +35,8 @@ DTYPES = ("bfloat16", "float32")
 #: the harness's noise (≈ 0.7 m per axis on each past waypoint) unless the policy trained with it
 #: (`data.past_gnss_noise_deg`). benchmarks/RESULTS.md has the closed-loop comparison.
 PAST_SOURCES = ("gnss", "dead_reckoning")
+#: Device types that exist on every machine (``meta``: placement without storage, for checks).
+HOST_DEVICE_TYPES = ("cpu", "meta")
 
 
 @dataclass(frozen=True)
@@ -105,4 +109,25 @@ def load_agent_config(path: str | Path) -> AgentConfig:
                           f"{', '.join(AIM_RULES)}")
     if cfg.dtype not in DTYPES:
         raise ConfigError(f"{path}.dtype: '{cfg.dtype}' is not one of {', '.join(DTYPES)}")
+    check_device(cfg.device, f"{path}.device" + ("" if "device" in data else " (the default)"))
     return cfg
+
+
+def check_device(spec: str, where: str) -> torch.device:
+    """``spec`` as a torch device, refused in one line naming ``where`` when it is malformed or this machine
+    lacks it (an accelerator index at or beyond its visible count, e.g. ``cuda`` with no GPU), so a route
+    never starts with a model it cannot run."""
+    try:
+        device = torch.device(spec)
+    except RuntimeError:
+        raise ConfigError(f"{where}: '{spec}' is not a torch device (e.g. cuda, cuda:0, cpu)") from None
+    if device.type in HOST_DEVICE_TYPES:
+        return device
+    try:
+        count = torch.get_device_module(device.type).device_count()
+    except (RuntimeError, AttributeError):  # a device type this torch build has no backend module for
+        count = 0
+    if (device.index or 0) >= count:
+        raise ConfigError(f"{where}: '{spec}' is not on this machine ({count} {device.type} device"
+                          f"{'' if count == 1 else 's'} visible); name a visible one, or cpu")
+    return device

@@ -28,6 +28,7 @@ from tqdm import tqdm
 from vlga.cli_args import ArgumentParser
 from vlga.closed_loop.agent import VLGAAgent
 from vlga.closed_loop.baselines import ConstantVelocityAgent
+from vlga.closed_loop.config import load_agent_config
 from vlga.data.synth.writer import SynthConfig
 from vlga.sim.carla_world import carla_xy, carla_yaw_deg
 from vlga.sim.criteria import MAX_TICKS, RouteCriteria
@@ -59,6 +60,7 @@ def agent_spec(agent: str) -> AgentSpec:
         return AgentSpec(agent, BUILTIN_AGENTS[agent], "")
     if not Path(agent).is_file():
         raise FileNotFoundError(f"--agent {agent}: not {' or '.join(BUILTIN_AGENTS)}, and no such agent config file")
+    load_agent_config(agent)  # what every route's setup would refuse (a device not here) fails once, now
     return AgentSpec(Path(agent).stem, VLGAAgent, agent)
 
 
