@@ -1,4 +1,5 @@
-"""Smoke tests of the paper-scale benchmarks: the CPU one on the tiny model, the GPU one's refusal on CPU."""
+"""Smoke tests of the paper-scale benchmarks: the CPU one on the tiny model, the GPU one's refusal on CPU and
+its budget (a check without the time left is a FAIL line, never an overrun)."""
 
 import subprocess
 import sys
@@ -32,3 +33,16 @@ def test_gpu_paper_scale_refuses_in_one_line_without_cuda():
                           text=True, timeout=120)
     assert proc.returncode == 2 and proc.stdout == ""
     assert proc.stderr.count("\n") == 1 and "needs a CUDA GPU" in proc.stderr
+
+
+def test_gpu_paper_scale_skips_with_a_fail_line_what_the_budget_cannot_hold():
+    # A 1 s budget (10 s in a dry run) is below every check's cap: each is skipped, none starts.
+    proc = subprocess.run([sys.executable, str(BENCHMARKS / "gpu_paper_scale.py"), "--dry-run", "--budget-s", "1"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    lines = proc.stdout.splitlines()
+    skipped = [line.split(":")[0] for line in lines if line.startswith("FAIL") and ": skipped, " in line]
+    assert skipped == ["FAIL agent", "FAIL flex", "FAIL memory_geometry", "FAIL memory_joint", "FAIL plan",
+                       "FAIL flex_base"]
+    assert not any(line.startswith("PASS") for line in lines)
+    assert lines[-1].startswith("RESULT pass=0 fail=6 dry_run=1 ")
