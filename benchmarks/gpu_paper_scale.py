@@ -230,7 +230,14 @@ def check_agent(s: Settings, tmp: Path) -> tuple[bool, str, dict]:
 
 
 # --- (b) FlexAttention against SDPA, float32 ------------------------------------------------------------
+def fresh_compile_cache() -> None:
+    """Forget earlier checks' compiled FlexAttention graphs: dynamo compiles one per shape (dynamic=False)
+    up to its cache limit, then runs flex_attention eagerly; each model starts as a new process would."""
+    torch._dynamo.reset()
+
+
 def check_flex(s: Settings) -> tuple[bool, str, dict]:
+    fresh_compile_cache()
     torch.manual_seed(0)
     policy = VLGAPolicy(load_policy_config(str(MODELS["tiny"]))).to(s.device)
     joint = STAGES["joint"]
@@ -286,6 +293,7 @@ def build_paper_policy(s: Settings, stage: str) -> VLGAPolicy:
     """Random weights built on the device, the stage's frozen parameters cast to bf16 as the memory model
     assumes, but BatchNorm's (P's ego encoder: batch_norm takes no bf16 weight with a float32 input, and
     autocast leaves its input float32; a few thousand parameters)."""
+    fresh_compile_cache()
     config = without_weights(load_policy_config(MODELS[s.model]))
     torch.manual_seed(0)
     with s.device:
@@ -388,8 +396,8 @@ def check_plan(s: Settings, keep: dict, prediction) -> tuple[bool, str, dict]:
     ok = finite and cached < full
     flops = prediction.get()["flops"]
     detail = (f"VLGA-{s.model.capitalize()} plan(): cached {cached:.1f} ms, full recompute {full:.1f} ms (median "
-              f"of {s.steps}), {'finite' if finite else 'NOT finite'}; paper_scale: {flops / 1e12:.2f} TFLOP, "
-              f"{seconds_at_mfu(flops) * 1e3:.1f} ms at 40 % MFU")
+              f"of {s.steps}), {'finite' if finite else 'NOT finite'}; paper_scale: {flops / 1e12:.3g} TFLOP, "
+              f"{seconds_at_mfu(flops) * 1e3:.3g} ms at 40 % MFU")
     fields = {"plan_cached_ms": cached, "plan_full_ms": full, "plan_ms_at_40_mfu": seconds_at_mfu(flops) * 1e3}
     return ok, detail, fields
 
