@@ -54,9 +54,10 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from paper_scale import (  # noqa: E402  (the CPU model this script checks)
-    MODELS, PEAK_FLOPS, STAGES, LiveBytes, ShardingPlan, build as fake_build, fake_batch, measure, pad_text,
-    parameters, seconds_at_mfu, state_bytes,
+    MODELS, PEAK_FLOPS, STAGES, LiveBytes, ShardingPlan, fake_batch, measure, pad_text, parameters,
+    seconds_at_mfu, state_bytes,
 )
+from paper_scale import build as fake_build  # noqa: E402
 
 from vlga.checkpoints import export_safetensors  # noqa: E402
 from vlga.closed_loop.agent import VLGAAgent  # noqa: E402
@@ -220,7 +221,7 @@ def check_agent(s: Settings, tmp: Path) -> tuple[bool, str, dict]:
     # What another ε changes in the float32 plan of the last tick: the tolerance must be well below it.
     other = ref.planner.planner.plan({**ref.planner.last_batch, "action_noise": noise(7)}, ref.cfg.ego_status_source)
     spread = float(np.abs(other[0].numpy() - ref.planned_trajectory).max())
-    ok = worst <= worst_tol and worst_tol < spread
+    ok = worst <= worst_tol < spread
     detail = (f"{AGENT_TICKS} ticks, max |bf16 {s.device.type} - fp32 cpu| {worst:.2e} m (tolerance "
               f"{worst_tol:.2e} m = {AGENT_TOL['atol']} m + {AGENT_TOL['rtol']} x max |waypoint|); another noise "
               f"moves the plan {spread:.2e} m")
