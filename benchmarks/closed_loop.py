@@ -2,7 +2,8 @@
 
 Usage: python benchmarks/closed_loop.py [--routes 20] [--seed 0] [--out runs/closed_loop_benchmark]
                                          [--agent privileged --agent constant-velocity --agent CONFIG.yaml]
-Each agent drives the same routes through `vlga drive` into OUT/<agent>/; an agent whose results there are
+                                         [--training-routes]
+Each agent drives the same routes (held out from the demo set unless --training-routes, as `vlga drive`) through `vlga drive` into OUT/<agent>/; an agent whose results there are
 complete is read back instead of driven again (so a long run can be resumed agent by agent). Prints a table
 (Driving Score, Success Rate, route completion, infractions, per-tick run_step latency) and ends with one
 `RESULT key=value ...` line.
@@ -44,6 +45,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--keyframes", type=int, default=SynthConfig().keyframes_per_scene)
     parser.add_argument("--out", type=Path, default=Path("runs/closed_loop_benchmark"))
+    parser.add_argument("--training-routes", action="store_true", help="the demo set's training scenes")
     parser.add_argument("--agent", action="append", help="privileged | constant-velocity | AGENT_CONFIG.yaml "
                         "(repeatable; default: privileged, constant-velocity, configs/agents/demo_sim.yaml)")
     args = parser.parse_args()
@@ -53,19 +55,23 @@ def main() -> None:
         name = agent_spec(agent).name
         target = args.out / name / "results.json"
         data = json.loads(target.read_text()) if target.exists() else None
-        if data is None or data["_checkpoint"]["progress"] != [args.routes, args.routes]:
+        same = data is not None and data["_checkpoint"]["progress"] == [args.routes, args.routes] and \
+            data.get("vlga_route_set", {}).get("training_routes") == args.training_routes
+        if not same:
             if data is not None:
                 raise SystemExit(f"{target}: an unfinished or different run; remove it to drive again")
-            data = drive(agent, args.routes, args.seed, args.keyframes, args.out / name)
+            data = drive(agent, args.routes, args.seed, args.keyframes, args.out / name,
+                         training_routes=args.training_routes)
         rows.append(_row(name, data))
     table = [list(COLUMNS)] + [[row[0]] + [f"{v:.2f}" if isinstance(v, float) else str(v) for v in row[1:]]
                                for row in rows]
     widths = [max(len(line[i]) for line in table) for i in range(len(COLUMNS))]
-    print(f"{args.routes} routes, seed {args.seed}, {args.keyframes} keyframes per scene, 20 Hz")
+    print(f"{args.routes} routes, seed {args.seed}, {args.keyframes} keyframes per scene, 20 Hz; "
+          f"{data['vlga_route_set']['label']}")
     for line in table:
         print("  ".join(c.rjust(w) for c, w in zip(line, widths, strict=True)))
     key = {"privileged": "privileged", "constant-velocity": "cv"}
-    print("RESULT " + " ".join(f"{key.get(r[0], r[0])}_ds={r[1]:.2f} {key.get(r[0], r[0])}_sr={r[2]:.1f} "
+    print(f"RESULT routes={'training' if args.training_routes else 'held_out'} " + " ".join(f"{key.get(r[0], r[0])}_ds={r[1]:.2f} {key.get(r[0], r[0])}_sr={r[2]:.1f} "
                                f"{key.get(r[0], r[0])}_rc={r[3]:.2f} {key.get(r[0], r[0])}_p50_ms={r[12]:.1f} "
                                f"{key.get(r[0], r[0])}_p95_ms={r[13]:.1f}" for r in rows))
 

@@ -1,5 +1,5 @@
-"""Per-sample evaluation: the same numbers as PlanningMetrics, per-kind groups, seed means, bootstrap intervals
-against scipy's percentile bootstrap and the normal approximation."""
+"""Per-sample evaluation: the same numbers as PlanningMetrics, per-kind groups, seed means, the policy's draws,
+bootstrap intervals against scipy's percentile bootstrap and the normal approximation, paired differences."""
 
 import numpy as np
 import pytest
@@ -14,6 +14,7 @@ from vlga.metrics.evaluation import (
     bootstrap_interval,
     mean_and_std,
     merge,
+    paired_bootstrap,
     scenario_kind,
 )
 
@@ -147,3 +148,78 @@ def test_bootstrap_is_reproducible_and_refuses_nonsense():
         bootstrap_interval(errors, 0)
     with pytest.raises(ValueError):
         bootstrap_interval(SampleErrors(np.zeros((0, 6)), np.zeros((0, 6))))
+
+
+def test_draws_are_averaged_kept_per_draw_and_survive_json_alignment_and_merge():
+    batches = [_batch(3, 6), _batch(2, 7)]
+    builder = EvaluationBuilder()
+    for i, batch in enumerate(batches):
+        builder.add_samples([f"tok{i}_{j}" for j in range(len(batch["ego_fut_traj"]))], None)
+        for draw in range(3):
+            builder.add("policy", "with ego status", _pred(batch, 20 + 3 * i + draw), batch, draw)
+        builder.add("constant_velocity", "with ego status", _pred(batch, 40 + i), batch)
+    evaluation = builder.build()
+    assert evaluation.draws == 3
+    singles = [_builder(batches, [_pred(b, 20 + 3 * i + draw) for i, b in enumerate(batches)], [None, None])
+               for draw in range(3)]
+    for draw, single in enumerate(singles):
+        assert evaluation.draw_results()[draw] == single.results()
+    mean = mean_and_std([s.results() for s in singles])[0]["with ego status"]
+    for protocol in ("stp3", "uniad"):
+        assert evaluation.results()["with ego status"][protocol] == pytest.approx(mean[protocol], abs=1e-12)
+    again = Evaluation.from_json(evaluation.to_json())
+    assert again.draw_results() == evaluation.draw_results() and again.results() == evaluation.results()
+    flipped = evaluation.aligned_to(evaluation.sample_tokens[::-1])
+    np.testing.assert_array_equal(flipped.policy_draws["with ego status"][1].l2_m,
+                                  evaluation.policy_draws["with ego status"][1].l2_m[::-1])
+    index = [[0, 1, 2], [3, 4]]
+    parts = [Evaluation([evaluation.sample_tokens[i] for i in idx], [None] * len(idx),
+                        {p: {s: e.take(idx) for s, e in per.items()} for p, per in evaluation.errors.items()},
+                        {s: [e.take(idx) for e in d] for s, d in evaluation.policy_draws.items()}) for idx in index]
+    assert merge(parts).draw_results() == evaluation.draw_results()
+    assert "policy_draws" not in singles[0].to_json() and singles[0].draws == 1
+    with pytest.raises(ValueError, match="only the policy"):
+        builder.add("standing_still", "with ego status", _pred(batches[0], 1), batches[0], 1)
+    gap = EvaluationBuilder()
+    gap.add_samples(["a", "b", "c"], None)
+    gap.add("policy", "with ego status", _pred(batches[0], 1), batches[0], 1)
+    with pytest.raises(ValueError, match="numbered"):
+        gap.build()
+
+
+def test_paired_bootstrap_of_identical_shifted_and_seed_varying_rows():
+    refs = [_errors(50, s) for s in range(3)]
+    same = paired_bootstrap(refs, refs, resamples=300)
+    assert all(v == (0.0, (0.0, 0.0)) for per in same.values() for v in per.values())
+    shifted = [SampleErrors(e.l2_m + 0.25, e.collision) for e in refs]
+    diff = paired_bootstrap(shifted, refs, resamples=300)
+    for protocol, per in diff.items():
+        for key, (d, (lo, hi)) in per.items():
+            expected = 0.25 if key.startswith("L2") else 0.0
+            assert d == pytest.approx(expected) and lo == pytest.approx(expected) and hi == pytest.approx(expected)
+    # a difference that is the same for every sample but differs between seeds (0, 0, 3 m): the interval comes
+    # from resampling the seeds alone; the seed mean of 3 draws is 3 with probability 1/27 > 2.5 %, 0 with 8/27
+    seeded = [SampleErrors(e.l2_m + d, e.collision) for e, d in zip(refs, (0.0, 0.0, 3.0))]
+    d, (lo, hi) = paired_bootstrap(seeded, refs, resamples=2000)["uniad"]["L2_avg"]
+    assert d == pytest.approx(1.0) and lo == pytest.approx(0.0, abs=1e-12) and hi == pytest.approx(3.0)
+
+
+def test_paired_bootstrap_matches_scipys_paired_percentile_bootstrap():
+    ref = _errors(300, 5)
+    row = SampleErrors(ref.l2_m * 0.8 + np.abs(np.random.default_rng(6).normal(0, 0.5, ref.l2_m.shape)), ref.collision)
+    ours = paired_bootstrap([row], [ref], resamples=20000, seed=1)["uniad"]["L2_2s"]
+    a, b = row.l2_m[:, 3], ref.l2_m[:, 3]
+    ci = stats.bootstrap((a, b), lambda x, y: np.mean(x - y), paired=True, method="percentile", n_resamples=20000,
+                         random_state=2, confidence_level=0.95).confidence_interval
+    width = ci.high - ci.low
+    assert ours[0] == pytest.approx(np.mean(a - b), abs=1e-12)
+    assert abs(ours[1][0] - ci.low) < 0.03 * width and abs(ours[1][1] - ci.high) < 0.03 * width
+    # paired is narrower than the two rows' own intervals would suggest: the samples' shared difficulty cancels
+    unpaired = bootstrap_interval(row, 20000)["uniad"]["L2_2s"]
+    assert hi_minus_lo(ours[1]) < 0.5 * hi_minus_lo(unpaired)
+    with pytest.raises(ValueError, match="same seeds"):
+        paired_bootstrap([row, row], [ref])
+
+
+def hi_minus_lo(interval):
+    return interval[1] - interval[0]

@@ -2,6 +2,7 @@
 closed-loop smoke test of VLGAAgent with the tiny model."""
 
 import json
+import pickle
 from pathlib import Path
 
 import cv2
@@ -13,7 +14,7 @@ from vlga.checkpoints import export_safetensors
 from vlga.cli import main
 from vlga.policy import VLGAPolicy, load_policy_config
 from vlga.sim.drive import drive, success
-from vlga.sim.routes import make_route
+from vlga.sim.routes import make_route, route_scenes
 
 CONFIGS = Path(__file__).parents[2] / "configs"
 
@@ -55,7 +56,10 @@ def test_b2d_score_reads_drive_output_unchanged(tmp_path, capsys):
     data = json.loads((out / "results.json").read_text())
     records = data["_checkpoint"]["records"]
     assert data["entry_status"] == "Finished" and data["_checkpoint"]["progress"] == [3, 3]
-    assert [r["route_id"] for r in records] == [f"RouteScenario_{i}_rep0" for i in range(3)]
+    # held out by default: scenes synth-0023 ... past the demo set's 23, and the output says so
+    assert [r["route_id"] for r in records] == [f"RouteScenario_{23 + i}_rep0" for i in range(3)]
+    assert data["vlga_route_set"]["scenes"] == ["synth-0023", "synth-0024", "synth-0025"]
+    assert not data["vlga_route_set"]["training_routes"] and "held-out routes" in printed
     for r in records:
         assert set(r["scores"]) == {"score_route", "score_penalty", "score_composed"}
         assert r["scores"]["score_composed"] == pytest.approx(r["scores"]["score_route"] * r["scores"]["score_penalty"])
@@ -70,6 +74,36 @@ def test_b2d_score_reads_drive_output_unchanged(tmp_path, capsys):
     assert f"Driving Score {ds:.2f}" in printed  # vlga drive's own summary agrees
     # Efficiency from the minimum-speed messages, Comfortness from the metric_info.json files.
     assert tab3["Efficiency"] is not None and 0.0 <= tab3["Comfortness"] <= 100.0
+
+
+def test_default_routes_are_held_out_from_every_demo_split(tmp_path, capsys):
+    """The demo set's own splits (its splits.json, train and val) against the scenes `vlga drive` drives."""
+    from vlga.data.synth.cache import demo_root
+    from vlga.data.synth.writer import SynthConfig, scene_scenario
+
+    splits = json.loads((demo_root() / "v1.0-mini" / "splits.json").read_text())
+    demo_scenes = set(splits["train"]) | set(splits["val"])
+    assert "synth-0000" in splits["train"] and len(demo_scenes) == SynthConfig().num_scenes
+    held_out = [f"synth-{i:04d}" for i in route_scenes(40)]
+    assert not demo_scenes & set(held_out)
+    # the worlds too, not just the names: no held-out route is a demo scene's world
+    demo = SynthConfig()
+    worlds = [pickle.dumps(scene_scenario(demo, i)) for i in range(demo.num_scenes)]  # arrays and all
+
+    def world(i):
+        return pickle.dumps(make_route(i, demo.seed, demo.keyframes_per_scene).scenario)
+
+    assert world(5) == worlds[5]  # the comparison can match
+    assert not {world(i) for i in route_scenes(10)} & set(worlds)
+    # --training-routes drives the demo set's training scenes, and says so loudly
+    assert [f"synth-{i:04d}" for i in route_scenes(3, training=True)] == splits["train"][:3]
+    out = tmp_path / "train"
+    assert main(["drive", "--agent", "constant-velocity", "--routes", "1", "--keyframes", "3", "--training-routes",
+                 "--out", str(out)]) == 0
+    data = json.loads((out / "results.json").read_text())
+    assert data["vlga_route_set"]["training_routes"] and data["vlga_route_set"]["scenes"] == ["synth-0000"]
+    assert data["_checkpoint"]["records"][0]["route_id"] == "RouteScenario_0_rep0"
+    assert "TRAINING ROUTES" in capsys.readouterr().out
 
 
 def test_video_has_a_frame_per_tick(tmp_path):

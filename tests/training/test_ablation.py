@@ -4,11 +4,13 @@ reference planners, the plot, a killed ablation resumed with its finished runs r
 import json
 
 import cv2
+import numpy as np
 import pytest
 
 from vlga.cli import build_cli, check_configs, main
 from vlga.metrics import METRIC_KEYS
-from vlga.training.ablation import ROWS, AblationConfig, run_ablation
+from vlga.metrics.evaluation import PLANNERS, Evaluation, SampleErrors
+from vlga.training.ablation import ROWS, AblationConfig, ablation_tables, plan_seed, run_ablation, summarize
 
 #: One step per stage, no validation, 1 test batch of 2 (2 val samples; the joint stage's own batches are 4).
 QUICK = ["--trainer.max_epochs", "1", "--trainer.limit_train_batches", "1", "--trainer.limit_val_batches", "0",
@@ -82,11 +84,21 @@ def test_ablation_layout_tables_plot_and_resume(workdir, capsys):
     assert on_disk["samples"] == 2 and on_disk["wall_s"] > 0 and "CPUs" in on_disk["machine"]
     # rows differ: no_geometry has no G, the others do
     assert on_disk["rows"]["no_geometry"]["mean"] != on_disk["rows"]["full_vlga"]["mean"]
+    # the paired difference to no_geometry is the difference of the rows' seed means, its interval around it
+    assert set(on_disk["paired_vs_no_geometry"]) == set(ROWS) - {"no_geometry"}
+    for row, per in on_disk["paired_vs_no_geometry"].items():
+        for s in SETTINGS:
+            for protocol, metrics in per[s].items():
+                for key, entry in metrics.items():
+                    expected = on_disk["rows"][row]["mean"][s][protocol][key] - \
+                        on_disk["rows"]["no_geometry"]["mean"][s][protocol][key]
+                    assert entry["mean_diff"] == pytest.approx(expected, abs=1e-9)
+                    assert entry["ci95"][0] - 1e-9 <= entry["mean_diff"] <= entry["ci95"][1] + 1e-9
 
     table = (workdir / "abl/ablation.md").read_text()
     for label in (*ROWS, "constant velocity", "standing still"):
         assert f"| {label} |" in table
-    assert "Per scenario kind" in table
+    assert "Per scenario kind" in table and "### Paired difference to no_geometry" in table
     image = cv2.imread(str(workdir / "abl/ablation.png"))
     assert image is not None and image.shape[0] > 300 and image.shape[1] > 800 and image.std() > 10
 
@@ -103,6 +115,47 @@ def test_ablation_layout_tables_plot_and_resume(workdir, capsys):
     code = main(["ablate", "--seeds", "1", "--out", "abl", "--config", "joint:configs/from_baseline.yaml", "--", *QUICK])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "abl: holds an ablation of a different config" in err[0]
+
+
+def _evaluation(l2_m, kinds=None):
+    """An evaluation of len(l2_m) samples whose policy has per-step L2 ``l2_m`` (N, 6) and never collides; the
+    reference planners standing still at 1 m."""
+    n = len(l2_m)
+    errors = {p: {s: SampleErrors(np.ones((n, 6)) if p != "policy" else np.asarray(l2_m), np.zeros((n, 6)))
+                  for s in SETTINGS} for p in PLANNERS}
+    return Evaluation([f"t{i}" for i in range(n)], kinds or [None] * n, errors)
+
+
+def test_paired_difference_to_no_geometry_pairs_samples_and_seeds():
+    rng = np.random.default_rng(0)
+    base = [np.abs(rng.normal(1.0, 0.5, (30, 6))) for _ in range(2)]  # hard and easy samples, per seed
+    evaluations = {"no_geometry": [_evaluation(b) for b in base],
+                   "full_vlga": [_evaluation(b + 0.1) for b in base],  # 10 cm worse on every sample
+                   "same": [_evaluation(b) for b in base]}
+    reports = {row: [e.results() for e in evs] for row, evs in evaluations.items()}
+    document = summarize(reports, evaluations, resamples=200)
+    paired = document["paired_vs_no_geometry"]
+    assert set(paired) == {"full_vlga", "same"}
+    for s in SETTINGS:
+        for protocol in ("stp3", "uniad"):
+            for key, entry in paired["full_vlga"][s][protocol].items():
+                expected = 0.1 if key.startswith("L2") else 0.0
+                assert entry["mean_diff"] == pytest.approx(expected) and entry["ci95"] == pytest.approx([expected] * 2)
+            assert all(e == {"mean_diff": 0.0, "ci95": [0.0, 0.0]} for e in paired["same"][s][protocol].values())
+    # each row's own interval is wide (the samples differ in difficulty); the paired one is not
+    own = document["bootstrap_95"]["full_vlga"]["without ego status"]["uniad"]["L2_avg"]
+    assert own[1] - own[0] > 0.05
+    table = ablation_tables(document)
+    assert "### Paired difference to no_geometry" in table and "| full_vlga | +0.10 [+0.10, +0.10] |" in table
+    del evaluations["no_geometry"], reports["no_geometry"]
+    assert summarize(reports, evaluations, resamples=10)["paired_vs_no_geometry"] is None
+
+
+def test_a_seed_draws_the_data_order_too(workdir):
+    runs = plan_seed(AblationConfig(out=workdir / "abl", seeds=3), 2)
+    for run in runs:
+        assert run.args[run.args.index("--seed_everything") + 1] == "2"
+        assert run.args[run.args.index("--data.shuffle_seed") + 1] == "2"
 
 
 @pytest.mark.parametrize("args, message", [

@@ -106,6 +106,15 @@ def planning_table(results: Results, baselines: Mapping[str, Results] | None = N
     return markdown_table(["Planner", "Setting", *column_names()], rows)
 
 
+def draw_spread_table(std: Results, draws: int) -> str:
+    """Markdown table of the policy's spread over its draws: per setting the std (ddof 1) over ``draws`` plans of
+    each sample of every Tab. 1 column, 3 decimals (L2 in m, collision in %)."""
+    rows = [[f"policy, std over {draws} draws", setting,
+             *(MISSING if v is None else f"{v:.3f}" for v in _row_values(per_protocol))]
+            for setting, per_protocol in _validated(std).items()]
+    return markdown_table(["Planner", "Setting", *column_names()], rows)
+
+
 #: The per-kind table's columns per setting: (protocol, metric key, label, scale to display unit).
 KIND_COLUMNS = (("stp3", "L2_avg", "ST-P3 L2 (m) Avg", 1.0), ("stp3", "col_avg", "ST-P3 Col (%) Avg", 100.0),
                 ("uniad", "L2_avg", "UniAD L2 (m) Avg", 1.0), ("uniad", "col_avg", "UniAD Col (%) Avg", 100.0))
@@ -130,15 +139,18 @@ def per_kind_table(per_kind: Mapping[str, Mapping[str, Results]]) -> str:
 
 def write_report(results: Results, directory: str | os.PathLike, baselines: Mapping[str, Results] | None = None,
                  per_kind: Mapping[str, Mapping[str, Results]] | None = None,
-                 samples: Mapping | None = None) -> tuple[Path, Path]:
+                 samples: Mapping | None = None, draws: Mapping | None = None) -> tuple[Path, Path]:
     """Write planning_metrics.json and planning_metrics.csv (m, %); with ``samples`` (an Evaluation's JSON)
     also planning_samples.json, the per-sample errors every figure is computed from.
 
-    The JSON keeps the policy's results at the top level (setting → protocol → metric, collision as fractions)
-    and adds each baseline under its planner key (``constant_velocity``, ``standing_still``: same layout) and
-    ``per_kind`` (planner → kind → the same layout; null when the data name no scenario kinds). The CSV has the
-    policy's rows first (``setting`` then the 16 columns), then the baselines' and the per-kind rows, told
-    apart by its last two columns, ``planner`` and ``kind`` (``all`` over every sample).
+    The JSON keeps the policy's results at the top level (setting → protocol → metric, collision as fractions;
+    with several draws per sample their mean) and adds each baseline under its planner key
+    (``constant_velocity``, ``standing_still``: same layout), ``per_kind`` (planner → kind → the same layout;
+    null when the data name no scenario kinds) and, given ``draws`` ({"count": K, "seed": the noise key's
+    seed, "std": the std over the K draws in the policy's layout, or None for one draw}), ``draws``. The CSV
+    has the policy's rows first (``setting`` then the 16 columns), then the baselines', the per-kind rows and
+    the draws' std (planner ``policy_draw_std``), told apart by its last two columns, ``planner`` and ``kind``
+    (``all`` over every sample).
     """
     clean = _validated(results)
     out_dir = Path(directory)
@@ -148,7 +160,8 @@ def write_report(results: Results, directory: str | os.PathLike, baselines: Mapp
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(["setting", *_csv_names(), "planner", "kind"])
-    groups = [("all", results, baselines or {})]
+    spread = draws.get("std") if draws else None
+    groups = [("all", results, {**(baselines or {}), **({"policy_draw_std": spread} if spread else {})})]
     for kind in sorted({k for per in (per_kind or {}).values() for k in per}):
         per = {p: v[kind] for p, v in (per_kind or {}).items() if kind in v}
         groups.append((kind, per.get("policy"), {p: v for p, v in per.items() if p != "policy"}))
@@ -160,11 +173,14 @@ def write_report(results: Results, directory: str | os.PathLike, baselines: Mapp
 
     document: dict = dict(clean)
     for planner, res in (baselines or {}).items():
-        if planner in SETTINGS or planner in ("per_kind", "policy"):
+        if planner in SETTINGS or planner in ("per_kind", "policy", "draws"):
             raise ValueError(f"baseline name {planner!r} collides with a report key")
         document[planner] = _validated(res)
     document["per_kind"] = None if per_kind is None else \
         {p: {k: _validated(r) for k, r in per.items()} for p, per in per_kind.items()}
+    if draws is not None:
+        document["draws"] = {"count": int(draws["count"]), "seed": int(draws["seed"]),
+                             "std": None if spread is None else _validated(spread)}
     atomic_write_bytes(json_path, (json.dumps(document, indent=2, sort_keys=False) + "\n").encode())
     atomic_write_bytes(csv_path, buffer.getvalue().encode())
     if samples is not None:

@@ -6,6 +6,8 @@ path, asked for ``sensors()``, then ticked at 20 Hz: sensors are rendered at the
 with the leaderboard's noise unless ``--gnss-noise-deg 0``; seeded per route, like the agent's torch RNG),
 ``run_step(input_data, timestamp)`` returns a control, the world advances, the criteria update; finally
 ``destroy()``. An agent with a ``use_world(world)`` method (the privileged expert) also gets the world.
+The routes are held out from every split of the demo set unless ``--training-routes``
+(:func:`vlga.sim.routes.route_scenes`); ``results.json``'s ``vlga_route_set`` and the summary say which.
 Writes ``OUT/results.json`` (the leaderboard's schema, rewritten after every route),
 ``OUT/<save_name>/metric_info.json`` (ego state at 10 Hz, for Comfortness) and, with ``--video``,
 ``OUT/<save_name>/video.mp4``.
@@ -33,7 +35,8 @@ from vlga.sim.carla_world import carla_xy, carla_yaw_deg
 from vlga.sim.criteria import MAX_TICKS, RouteCriteria
 from vlga.sim.expert import PrivilegedExpert
 from vlga.sim.results import latency_ms, results, route_record, write_json
-from vlga.sim.routes import SimRoute, global_plan, make_route, plan_sample_ids
+from vlga.sim.routes import HELD_OUT_FIRST, SimRoute, global_plan, make_route, plan_sample_ids, route_scenes, \
+    route_set_label
 from vlga.sim.sensors import GNSS_NOISE_STD_DEG, SensorSuite
 from vlga.sim.vehicle import VehicleParams
 from vlga.sim.video import RouteVideo
@@ -133,20 +136,25 @@ def run_route(index: int, route: SimRoute, spec: AgentSpec, out: Path | None = N
 
 def drive(agent: str, routes: int, seed: int, keyframes: int, out: Path, video: bool = False,
           progress: bool = True, max_ticks: int = MAX_TICKS,
-          gnss_noise_std_deg: float = GNSS_NOISE_STD_DEG) -> dict[str, Any]:
-    """Run ``routes`` routes of seed ``seed``; writes and returns the results (leaderboard schema)."""
+          gnss_noise_std_deg: float = GNSS_NOISE_STD_DEG, training_routes: bool = False) -> dict[str, Any]:
+    """Run ``routes`` routes of seed ``seed``, held-out scenes unless ``training_routes``
+    (:func:`vlga.sim.routes.route_scenes`); writes and returns the results (leaderboard schema, plus
+    ``vlga_route_set``: which scenes, and whether the demo set trains on them)."""
     spec = agent_spec(agent)
     target = out / "results.json"
     if target.exists():
         raise FileExistsError(f"{target}: results are already there; choose another --out")
+    scenes = route_scenes(routes, training_routes)
+    route_set = {"training_routes": training_routes, "seed": seed, "scenes": [f"synth-{i:04d}" for i in scenes],
+                 "label": route_set_label(scenes, seed, training_routes)}
     records, all_ticks, sensors = [], [], []
-    bar = tqdm(range(routes), desc=f"vlga drive {spec.name}", unit="route", disable=not progress)
-    for index in bar:
-        record, ticks, sensors = run_route(index, make_route(index, seed, keyframes), spec, out, video,
+    bar = tqdm(scenes, desc=f"vlga drive {spec.name}", unit="route", disable=not progress)
+    for index, scene in enumerate(bar):
+        record, ticks, sensors = run_route(index, make_route(scene, seed, keyframes), spec, out, video,
                                            max_ticks=max_ticks, gnss_noise_std_deg=gnss_noise_std_deg)
         records.append(record)
         all_ticks += ticks
-        data = results(records, routes, sensors, all_ticks)
+        data = {**results(records, routes, sensors, all_ticks), "vlga_route_set": route_set}
         write_json(target, data)
         bar.set_postfix(DS=f"{sum(r['scores']['score_composed'] for r in records) / len(records):.1f}")
     return data
@@ -174,6 +182,8 @@ def summary(data: dict[str, Any]) -> str:
         else latency_ms([])
     lines.append(f"Driving Score {ds:.2f} | Success Rate {sr:.1f} % | Route completion {rc:.2f} % | "
                  f"run_step median {ms['median']:.1f} ms, p95 {ms['p95']:.1f} ms ({n} routes)")
+    if "vlga_route_set" in data:
+        lines.append(data["vlga_route_set"]["label"])
     return "\n".join(lines)
 
 
@@ -181,7 +191,12 @@ def main(argv: list[str] | None = None) -> int:
     p = ArgumentParser(prog="vlga drive", description="Drive an agent through the embedded routes as the "
                        "CARLA leaderboard calls it, and score it like Bench2Drive.")
     p.add_argument("--agent", required=True, help=f"{' | '.join(BUILTIN_AGENTS)} | AGENT_CONFIG.yaml (VLGAAgent)")
-    p.add_argument("--routes", type=int, default=20, help="number of routes (route i is scene synth-i)")
+    p.add_argument("--routes", type=int, default=20,
+                   help=f"number of routes; route i is scene synth-({HELD_OUT_FIRST}+i), held out from every split "
+                        f"of the demo set ({HELD_OUT_FIRST} scenes), unless --training-routes")
+    p.add_argument("--training-routes", action="store_true",
+                   help="drive scenes synth-0000, synth-0001, ... instead: the demo set's training scenes for "
+                        "seed 0 (its val scenes from route 21); the output says so")
     p.add_argument("--seed", type=int, default=0, help="scene seed, as `vlga synth --seed`")
     p.add_argument("--keyframes", type=int, default=SynthConfig().keyframes_per_scene,
                    help="scene length in 0.5 s keyframes, as `vlga synth --keyframes` (sets the route length)")
@@ -197,8 +212,9 @@ def main(argv: list[str] | None = None) -> int:
         raise ValueError(f"--routes and --max-ticks must be at least 1, got {args.routes} and {args.max_ticks}")
     if args.gnss_noise_deg < 0:
         raise ValueError(f"--gnss-noise-deg must be at least 0, got {args.gnss_noise_deg}")
+    print(route_set_label(route_scenes(args.routes, args.training_routes), args.seed, args.training_routes))
     data = drive(args.agent, args.routes, args.seed, args.keyframes, args.out, args.video, max_ticks=args.max_ticks,
-                 gnss_noise_std_deg=args.gnss_noise_deg)
+                 gnss_noise_std_deg=args.gnss_noise_deg, training_routes=args.training_routes)
     print(summary(data))
     print(f"wrote {args.out / 'results.json'}; score it with: vlga b2d-score {args.out / 'results.json'} "
           f"--total-routes {args.routes} --metric-dir {args.out}")

@@ -1,5 +1,10 @@
 """Routes through the synthetic world: scene ``i`` of ``vlga synth --seed S --keyframes K`` and the ego's path.
 
+Route sets: the held-out routes (what ``vlga drive`` drives by default) are scenes ``HELD_OUT_FIRST``,
+``HELD_OUT_FIRST + 1``, ... of the seed, past every scene a set of the demo set's size writes (scene ``i`` is the
+same world whatever the set's size), so no split of the demo set, train or val, holds them; the training routes
+are scenes 0, 1, ..., the demo set's own train scenes for seed 0 (its val scenes from route 21 on).
+
 A route follows the path the scene's scripted ego takes (its lane, its swerve) for the length it would cruise
 in the scene's duration; a route through a stop scene therefore runs on past the stopped car, which drives
 on after the scene. Points every ``HOP_M`` (as the leaderboard interpolates routes) carry CARLA RoadOptions:
@@ -22,6 +27,25 @@ HOP_M = 1.0
 LANE_CHANGE_SLOPE = 0.05
 #: The leaderboard's AutonomousAgent keeps one route point per this many metres, plus option changes.
 PLAN_SAMPLE_M = 50.0
+
+
+#: The first scene of the held-out routes: the demo set has scenes 0 .. HELD_OUT_FIRST - 1 (train and val).
+HELD_OUT_FIRST = SynthConfig().num_scenes
+
+
+def route_scenes(routes: int, training: bool = False) -> range:
+    """The scene indices of ``routes`` routes: the held-out ones (from ``HELD_OUT_FIRST``) or, with
+    ``training``, the demo set's own scenes from 0."""
+    start = 0 if training else HELD_OUT_FIRST
+    return range(start, start + routes)
+
+
+def route_set_label(scenes: range, seed: int, training: bool) -> str:
+    """What a run's routes are, in words, for its output and results file."""
+    names = f"synth-{scenes[0]:04d} .. synth-{scenes[-1]:04d} of seed {seed}"
+    if training:
+        return f"TRAINING ROUTES ({names}): scenes the demo set trains on; not a held-out score"
+    return f"held-out routes ({names}): no split of the demo set ({HELD_OUT_FIRST} scenes) holds them"
 
 
 @dataclass(frozen=True)

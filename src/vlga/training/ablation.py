@@ -26,7 +26,8 @@ import numpy as np
 
 from vlga.atomic import atomic_write_bytes
 from vlga.config import ConfigError, read_yaml, read_yaml_tree
-from vlga.metrics.evaluation import PLANNERS, Evaluation, Results, SampleErrors, bootstrap_interval, mean_and_std
+from vlga.metrics.evaluation import PLANNERS, Evaluation, Results, SampleErrors, bootstrap_interval, mean_and_std, \
+    paired_bootstrap
 from vlga.metrics.planning import SETTINGS
 from vlga.metrics.report import KIND_COLUMNS, MISSING, column_names, markdown_table, per_kind_table, policy_results, \
     table_columns
@@ -41,6 +42,8 @@ STAGE_FILES = {"baseline": Path("configs/baseline_stage.yaml"), "geometry": Path
                "joint": Path("configs/joint_stage.yaml")}
 FROM_BASELINE = Path("configs/from_baseline.yaml")
 CONFIG_FILE, STARTED, MARKER = "ablation_config.json", "ablation_started.json", "ablation_done.json"
+#: The row every other row is compared with, sample by sample and seed by seed.
+REFERENCE_ROW = "no_geometry"
 #: The plot's quantities: Tab. 5's columns (ST-P3, without ego status).
 PLOT_SETTING, PLOT_PROTOCOL = "without ego status", "stp3"
 
@@ -148,8 +151,9 @@ def plan_seed(cfg: AblationConfig, seed: int) -> list[Run]:
         return [path for s, path in cfg.overlays if s in (None, stage)]
 
     def placed(name: str) -> list[str]:
-        return ["--seed_everything", str(seed), "--trainer.logger.init_args.save_dir", str(seed_dir),
-                "--trainer.logger.init_args.name", name]
+        # A seed is a draw of the whole training run: the initialisation and the data order.
+        return ["--seed_everything", str(seed), "--data.shuffle_seed", str(seed),
+                "--trainer.logger.init_args.save_dir", str(seed_dir), "--trainer.logger.init_args.name", name]
 
     rows = []
     needs: set[str] = set()
@@ -393,7 +397,10 @@ def run_ablation(cfg: AblationConfig, launch: Launcher, log: Callable[[str], Non
 def summarize(reports: Mapping[str, Sequence[Results]], evaluations: Mapping[str, Sequence[Evaluation]],
               resamples: int) -> dict:
     """The ablation document: per row its seeds' results (as `vlga test` wrote them), mean and std; the reference
-    planners on the same samples; per kind; bootstrap intervals of each row's seed mean over the samples."""
+    planners on the same samples; per kind; bootstrap intervals of each row's seed mean over the samples; and
+    ``paired_vs_no_geometry``: row -> setting -> protocol -> metric -> {"mean_diff", "ci95"}, each other row's
+    seed mean minus no_geometry's with a paired bootstrap interval over the samples and seeds (seed s of a row
+    against seed s of no_geometry; null without a no_geometry row)."""
     first = next(iter(evaluations.values()))[0]
     tokens = sorted(first.sample_tokens)
     aligned = {row: [e.aligned_to(tokens) for e in evs] for row, evs in evaluations.items()}
@@ -419,7 +426,19 @@ def summarize(reports: Mapping[str, Sequence[Results]], evaluations: Mapping[str
         document["bootstrap_95"][row] = _interval(seed_mean, "policy", resamples)
     for planner in PLANNERS[1:]:
         document["bootstrap_95"][planner] = _interval(reference, planner, resamples)
+    document["paired_vs_no_geometry"] = None if REFERENCE_ROW not in aligned else \
+        {row: _paired(evs, aligned[REFERENCE_ROW], resamples) for row, evs in aligned.items() if row != REFERENCE_ROW}
     return document
+
+
+def _paired(rows: Sequence[Evaluation], references: Sequence[Evaluation], resamples: int) -> dict:
+    out = {}
+    for setting in (s for s in SETTINGS if s in references[0].errors["policy"]):
+        diff = paired_bootstrap([e.errors["policy"][setting] for e in rows],
+                                [e.errors["policy"][setting] for e in references], resamples)
+        out[setting] = {p: {k: {"mean_diff": d, "ci95": list(ci)} for k, (d, ci) in per.items()}
+                        for p, per in diff.items()}
+    return out
 
 
 def _interval(evaluation: Evaluation, planner: str, resamples: int) -> dict:
@@ -431,6 +450,11 @@ def _interval(evaluation: Evaluation, planner: str, resamples: int) -> dict:
 def _cell(mean: float, std: float | None, interval: Sequence[float], scale: float) -> str:
     spread = f" ± {std * scale:.2f}" if std is not None else ""
     return f"{mean * scale:.2f}{spread} [{interval[0] * scale:.2f}, {interval[1] * scale:.2f}]"
+
+
+def _difference(entry: Mapping, scale: float) -> str:
+    low, high = entry["ci95"]
+    return f"{entry['mean_diff'] * scale:+.2f} [{low * scale:+.2f}, {high * scale:+.2f}]"
 
 
 def _entries(document: Mapping):
@@ -456,6 +480,13 @@ def ablation_tables(document: Mapping) -> str:
                                      for p, k, _, scale in table_columns())])
     parts = [f"## Ablation ({note})\n", markdown_table(summary_header, summary), "\n### All columns\n",
              markdown_table(["Row", "Setting", *column_names()], full)]
+    paired = document.get("paired_vs_no_geometry")
+    if paired:
+        rows = [[row, *(_difference(per[s][p][k], scale) if s in per else MISSING
+                        for s in SETTINGS for p, k, _, scale in KIND_COLUMNS)] for row, per in paired.items()]
+        parts += [f"\n### Paired difference to {REFERENCE_ROW} (row - {REFERENCE_ROW} [paired bootstrap 95 % interval "
+                  f"over the {samples} val samples and the {seeds} seed(s), seed s against seed s])\n",
+                  markdown_table(summary_header, rows)]
     kinds = {row: per for row, per in document["per_kind"].items() if per}
     kinds.update({p: per for p, per in document["per_kind_baselines"].items() if per})
     if kinds:

@@ -18,6 +18,7 @@ from vlga.checkpoints import CheckpointError, external_prefixes, load_weights
 from vlga.config import from_dict
 from vlga.heads.baselines import constant_velocity_baseline
 from vlga.metrics.planning import SETTING_OF_SOURCE
+from vlga.metrics.sampler_noise import keyed_noise
 from vlga.policy import PolicyConfig, VLGAPolicy
 from vlga.sharding import shard_policy
 from vlga.training.callbacks import EMA
@@ -44,12 +45,15 @@ class VLGAModule(pl.LightningModule):
     whose latest ``last.ckpt`` is used); init_strict: False allows keys missing from / unknown to init_from
     (e.g. a geometry stage starting from a baseline run that had no G), never mis-shaped ones;
     drop_experts: experts of ``policy`` this run leaves out (ablations, e.g. no G); eval_ego_sources:
-    ego-status protocols of ``vlga test``."""
+    ego-status protocols of ``vlga test``; eval_draws: plans per sample in ``vlga test`` (reported: their mean and
+    the std over draws; 1, as UniDriveVLA samples); eval_seed: the key of the planner's initial noise in
+    ``vlga test`` and ``vlga predict`` (:mod:`vlga.metrics.sampler_noise`: a sample's noise is the same under
+    both protocols and for every checkpoint)."""
 
     def __init__(self, policy: PolicyConfig, stage: Stage, optimizer: OptimizerConfig | None = None,
                  ema: EMAConfig | None = None, init_from: str | None = None, init_strict: bool = True,
                  drop_experts: list[str] | None = None, eval_ego_sources: list[str] | None = None,
-                 report_dir: str | None = None):
+                 report_dir: str | None = None, eval_draws: int = 1, eval_seed: int = 0):
         super().__init__()
         optimizer = optimizer or OptimizerConfig()
         ema = ema or EMAConfig()
@@ -58,7 +62,8 @@ class VLGAModule(pl.LightningModule):
         self.save_hyperparameters({
             "policy": _plain(policy), "stage": _plain(stage), "optimizer": _plain(optimizer), "ema": _plain(ema),
             "init_from": init_from, "init_strict": init_strict, "drop_experts": list(drop_experts or []),
-            "eval_ego_sources": eval_ego_sources, "report_dir": report_dir})
+            "eval_ego_sources": eval_ego_sources, "report_dir": report_dir, "eval_draws": eval_draws,
+            "eval_seed": eval_seed})
         self.policy = VLGAPolicy(policy, drop=drop_experts or ())
         self.stage = stage
         stage.apply(self.policy)
@@ -68,6 +73,9 @@ class VLGAModule(pl.LightningModule):
         for source in self.eval_ego_sources:
             if source not in EGO_SOURCES:
                 raise ValueError(f"model.eval_ego_sources: unknown '{source}' (choose from {', '.join(EGO_SOURCES)})")
+        if eval_draws < 1:
+            raise ValueError(f"model.eval_draws: must be at least 1, got {eval_draws}")
+        self.eval_draws, self.eval_seed = eval_draws, eval_seed
         self.report_dir = report_dir
         self.loaded_ema: dict[str, torch.Tensor] | None = None
         self._evaluation = None
@@ -162,9 +170,11 @@ class VLGAModule(pl.LightningModule):
                       {k: TensorInfo.of(v) for k, v in own.items()}, where)
 
     # --- evaluation -----------------------------------------------------------------------------------
-    def plan(self, batch: dict[str, Any], ego_status_source: str = "gt") -> torch.Tensor:
-        """(B, 6, 2) planned waypoints, metres, current LIDAR_TOP frame."""
-        return self.policy.plan(batch, ego_status_source=ego_status_source)["trajectory"]
+    def plan(self, batch: dict[str, Any], ego_status_source: str = "gt", draw: int = 0) -> torch.Tensor:
+        """(B, 6, 2) planned waypoints, metres, current LIDAR_TOP frame, from the initial noise of key
+        (eval_seed, sample token, draw)."""
+        noise = keyed_noise(self.eval_seed, batch["sample_token"], draw).to(self.device)
+        return self.policy.plan({**batch, "action_noise": noise}, ego_status_source=ego_status_source)["trajectory"]
 
     def on_test_epoch_start(self) -> None:
         from vlga.metrics.evaluation import EvaluationBuilder
@@ -172,12 +182,14 @@ class VLGAModule(pl.LightningModule):
         self._evaluation = EvaluationBuilder()
 
     def test_step(self, batch: dict[str, Any], batch_idx: int) -> None:
-        """Scores the policy under each ego-status source, and the reference planners on the same samples."""
+        """Scores the policy under each ego-status source (``eval_draws`` plans per sample, the same noises for
+        both sources), and the reference planners on the same samples."""
         evaluation = self._evaluation
         evaluation.add_samples(batch["sample_token"], batch.get("scene_description"))
         for source in self.eval_ego_sources:
             setting = SETTING_OF_SOURCE[source]
-            evaluation.add("policy", setting, self.plan(batch, source), batch)
+            for draw in range(self.eval_draws):
+                evaluation.add("policy", setting, self.plan(batch, source, draw), batch, draw)
             evaluation.add("constant_velocity", setting, constant_velocity_baseline(batch, source), batch)
             evaluation.add("standing_still", setting, torch.zeros_like(batch["ego_fut_traj"]), batch)
 
@@ -189,23 +201,28 @@ class VLGAModule(pl.LightningModule):
             parts = [None] * self.trainer.world_size
             torch.distributed.all_gather_object(parts, evaluation)
             evaluation = merge(parts)
-        results = evaluation.results("policy")
+        results = evaluation.results("policy")  # the mean over draws
         for label, per_protocol in results.items():
             source = next(s for s, name in SETTING_OF_SOURCE.items() if name == label)
             for protocol, values in per_protocol.items():
                 for k, v in values.items():
                     self.log(f"test/{source}/{protocol}/{k}", v, sync_dist=False)
         if self.trainer.is_global_zero:
-            from vlga.metrics.report import per_kind_table, planning_table, write_report
+            from vlga.metrics.evaluation import mean_and_std
+            from vlga.metrics.report import draw_spread_table, per_kind_table, planning_table, write_report
 
             baselines = {p: evaluation.results(p) for p in PLANNERS if p != "policy"}
             kinds = {p: evaluation.per_kind(p) for p in PLANNERS}
             per_kind = None if kinds["policy"] is None else kinds
+            spread = mean_and_std(evaluation.draw_results())[1] if self.eval_draws > 1 else None
             print("\n" + planning_table(results, baselines))
+            if spread is not None:
+                print(draw_spread_table(spread, self.eval_draws))
             if per_kind is not None:
                 print(per_kind_table(per_kind))
             out = Path(self.report_dir or self._report_directory())
-            paths = write_report(results, out, baselines, per_kind, evaluation.to_json())
+            draws = {"count": self.eval_draws, "seed": self.eval_seed, "std": spread}
+            paths = write_report(results, out, baselines, per_kind, evaluation.to_json(), draws)
             print(f"planning metrics written to {paths[0]} and {paths[1]}")
 
     def _report_directory(self) -> str:
@@ -215,7 +232,8 @@ class VLGAModule(pl.LightningModule):
         return self.trainer.log_dir or self.trainer.default_root_dir
 
     def predict_step(self, batch: dict[str, Any], batch_idx: int) -> dict[str, Any]:
-        """Planned trajectories (B, 6, 2) per ego-status source; ``vlga predict`` writes them as JSON."""
+        """Planned trajectories (B, 6, 2) per ego-status source (draw 0 of ``vlga test``'s noises); ``vlga
+        predict`` writes them as JSON."""
         out = {"sample_token": list(batch["sample_token"])}
         for source in self.eval_ego_sources:
             out[f"trajectory_{source}"] = self.plan(batch, source).float().cpu()
