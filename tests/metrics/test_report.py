@@ -7,7 +7,7 @@ import json
 import pytest
 
 from vlga.metrics import METRIC_KEYS, planning_table, write_report
-from vlga.metrics.report import per_kind_table, policy_results
+from vlga.metrics.report import draw_spread_table, per_kind_table, policy_results
 
 
 def _metrics(l2_base, col_base):
@@ -124,3 +124,22 @@ def test_bad_results_raise():
     incomplete = {k: v for k, v in _metrics(0, 0).items() if k != METRIC_KEYS[0]}
     with pytest.raises(ValueError, match="lacks"):
         planning_table({"with ego status": {"uniad": incomplete}})
+
+
+def test_report_of_several_draws_keeps_their_spread(tmp_path):
+    spread = {"with ego status": {"stp3": _metrics(0.0123, 0.0005)}}
+    json_path, csv_path = write_report(RESULTS, tmp_path, BASELINES, draws={"count": 3, "seed": 7, "std": spread})
+    document = json.loads(json_path.read_text())
+    assert document["draws"]["count"] == 3 and document["draws"]["seed"] == 7
+    assert document["draws"]["std"]["with ego status"]["stp3"]["L2_2s"] == pytest.approx(0.1123)
+    assert policy_results(document) == policy_results(RESULTS)  # the mean stays where readers look
+    with csv_path.open() as handle:
+        rows = list(csv.DictReader(handle))
+    (std_row,) = [r for r in rows if r["planner"] == "policy_draw_std"]
+    assert float(std_row["stp3_L2_1s_m"]) == pytest.approx(0.0123) and float(std_row["stp3_col_1s_pct"]) == pytest.approx(0.05)
+    table = draw_spread_table(spread, 3)
+    assert _row(table, "with ego status", "policy, std over 3 draws")[:5] == ["0.012", "0.112", "0.212", "0.312",
+                                                                                "0.050"]
+    single = json.loads(write_report(RESULTS, tmp_path / "one", draws={"count": 1, "seed": 0, "std": None})[0]
+                        .read_text())
+    assert single["draws"] == {"count": 1, "seed": 0, "std": None}
