@@ -43,9 +43,11 @@ def route_scenes(routes: int, training: bool = False) -> range:
 def route_set_label(scenes: range, seed: int, training: bool) -> str:
     """What a run's routes are, in words, for its output and results file."""
     names = f"synth-{scenes[0]:04d} .. synth-{scenes[-1]:04d} of seed {seed}"
+    train = SynthConfig().num_scenes - SynthConfig().val_scenes
     if training:
-        return f"TRAINING ROUTES ({names}): scenes the demo set trains on; not a held-out score"
-    return f"held-out routes ({names}): no split of the demo set ({HELD_OUT_FIRST} scenes) holds them"
+        return (f"TRAINING ROUTES ({names}): the demo set's own scenes (it trains on synth-0000 .. "
+                f"synth-{train - 1:04d} of seed 0); not a held-out score")
+    return f"held-out routes ({names}): no split of a demo-sized set ({HELD_OUT_FIRST} scenes) holds them"
 
 
 @dataclass(frozen=True)
