@@ -216,10 +216,10 @@ def test_paired_bootstrap_matches_scipys_paired_percentile_bootstrap():
     assert abs(ours[1][0] - ci.low) < 0.03 * width and abs(ours[1][1] - ci.high) < 0.03 * width
     # paired is narrower than the two rows' own intervals would suggest: the samples' shared difficulty cancels
     unpaired = bootstrap_interval(row, 20000)["uniad"]["L2_2s"]
-    assert hi_minus_lo(ours[1]) < 0.5 * hi_minus_lo(unpaired)
+    assert _width(ours[1]) < 0.5 * _width(unpaired)
     with pytest.raises(ValueError, match="same seeds"):
         paired_bootstrap([row, row], [ref])
 
 
-def hi_minus_lo(interval):
+def _width(interval):
     return interval[1] - interval[0]
