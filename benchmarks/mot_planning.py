@@ -76,8 +76,9 @@ def main() -> None:
         p.requires_grad_(".backbone." not in name and ".visual." not in name)
     naive_t = best_of(naive, args.repeats)
 
-    tokens = {n: e.embed(batch, {}).tokens.shape[1] if n != planner else 0 for n, e in policy.experts.items()
-              if n != planner}
+    with torch.no_grad():  # P's embed reads U's shared vision levels, so the streams come from one run
+        streams = policy.run(batch, set(policy.experts) - {planner}).streams
+    tokens = {n: s.tokens.shape[1] for n, s in streams.items()}
     print(f"config {args.config}  batch {args.batch_size}  denoising steps {steps}  tokens {tokens}")
     print(f"{'contender':44s} {'seconds':>9s}")
     print(f"{'planning, full recompute per step':44s} {full:9.4f}")

@@ -52,7 +52,7 @@ def train(row: str, data) -> tuple[VLGAPolicy, dict]:
     torch.manual_seed(0)
     optimizer = OptimizerConfig(**{**joint["optimizer"], "lr": LR, "warmup_steps": 0})
     module = VLGAModule(TINY, model["stage"], optimizer, drop_experts=model.get("drop_experts"))
-    module.prepare(dm, load_init=False)  # the DataModule's action statistics, as a fit starts
+    module.prepare(dm, load_init=False)  # as a fit starts
     policy = module.policy
     trained = {n: p for n, p in policy.experts.named_parameters() if p.requires_grad}
     init = {n: p.detach().clone() for n, p in trained.items()}

@@ -11,7 +11,7 @@ experts:
     type: understanding
     config: {preset: qwen3_vl_tiny}
   perception:
-    type: unidrivevla_perception
+    type: perception
     config: {hidden_size: 32, intermediate_size: 64, num_layers: 2, num_heads: 4, num_kv_heads: 2, head_dim: 16,
              sees: [understanding],
              # U's vision tower is 32 wide with one DeepStack index: two raw levels. 5-point map polylines (20
@@ -25,7 +25,7 @@ experts:
              sees: [understanding, perception], backbone: {type: dvgt2, config: {preset: tiny}}, unshuffle: 2,
              decoder: {num_layers: 2, num_heads: 4, ffn_ratio: 4, head_hidden_size: 64}}
   action:
-    type: unidrivevla_action
+    type: action
     config: {hidden_size: 32, intermediate_size: 64, num_layers: 2, num_heads: 4, num_kv_heads: 2, head_dim: 16,
              sees: [understanding, perception, geometry], num_sample_steps: 10,
              # 9: UniDriveVLA's status with the ego velocity (its nuScenes configs take 6 and leave the speed to

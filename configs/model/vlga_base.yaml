@@ -16,7 +16,7 @@ experts:
       checkpoint: checkpoints/unidrivevla_base/understanding
       gradient_checkpointing: true
   perception:
-    type: unidrivevla_perception
+    type: perception
     config:
       hidden_size: 1024
       intermediate_size: 2048
@@ -56,7 +56,7 @@ experts:
       supervision_stride: 1
       gradient_checkpointing: true
   action:
-    type: unidrivevla_action
+    type: action
     config:
       hidden_size: 1024
       intermediate_size: 2048

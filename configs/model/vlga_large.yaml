@@ -14,7 +14,7 @@ experts:
       checkpoint: checkpoints/unidrivevla_large/understanding
       gradient_checkpointing: true
   perception:
-    type: unidrivevla_perception
+    type: perception
     config:
       hidden_size: 4096
       intermediate_size: 2048
@@ -54,7 +54,7 @@ experts:
       supervision_stride: 1
       gradient_checkpointing: true
   action:
-    type: unidrivevla_action
+    type: action
     config:
       hidden_size: 4096
       intermediate_size: 2048

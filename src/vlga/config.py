@@ -61,10 +61,15 @@ def _strings(value: Any) -> Iterator[str]:
 
 
 def from_dict(cls: type[T], data: Mapping[str, Any] | None, where: str) -> T:
-    """Build dataclass ``cls`` from ``data``; unknown keys fail naming ``where.key`` and the valid keys."""
+    """Build dataclass ``cls`` from ``data``; unknown keys fail naming ``where.key`` and the valid keys, or, for
+    a key in ``cls.removed_keys`` (a ClassVar mapping a retired key to what replaces it), the replacement."""
     data = dict(data or {})
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = sorted(set(data) - set(fields))
+    removed = getattr(cls, "removed_keys", {})
+    retired = [k for k in unknown if k in removed]
+    if retired:
+        raise ConfigError(f"{where}: key '{retired[0]}' was removed; {removed[retired[0]]}")
     if unknown:
         raise ConfigError(f"{where}: unknown key '{unknown[0]}' (valid keys: {', '.join(sorted(fields))})")
     required = [n for n, f in fields.items() if f.default is dataclasses.MISSING

@@ -2,11 +2,13 @@
 
 Discovery reads package metadata only; a plug-in's module is imported when it is first asked for. Unknown
 names, two distributions claiming one name and plug-ins that fail to import or are not of the registry's
-base class all fail with one line naming the plug-in and its origin.
+base class all fail with one line naming the plug-in and its origin; a name the registry retired fails with
+one line naming what replaces it.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
 from typing import Generic, TypeVar
@@ -26,10 +28,13 @@ class RegistryEntry:
 
 
 class Registry(Generic[T]):
-    """``kind`` names the plug-ins in messages ("expert"); ``base`` is the class every plug-in subclasses."""
+    """``kind`` names the plug-ins in messages ("expert"); ``base`` is the class every plug-in subclasses;
+    ``renamed`` maps a retired name to (its replacement, why), reported when a config still asks for it."""
 
-    def __init__(self, group: str, base: T, kind: str, error: type[RegistryError] = RegistryError):
+    def __init__(self, group: str, base: T, kind: str, error: type[RegistryError] = RegistryError,
+                 renamed: Mapping[str, tuple[str, str]] | None = None):
         self.group, self.base, self.kind, self.error = group, base, kind, error
+        self.renamed = dict(renamed or {})
         self.base_name = f"{base.__module__.rsplit('.', 1)[0]}.{base.__qualname__}"
         self.how_to_register = (f'register one under the "{group}" entry-point group, e.g. in pyproject.toml: '
                                 f'[project.entry-points."{group}"] my_{kind} = "my_pkg.module:My{kind.title()}"')
@@ -67,6 +72,9 @@ class Registry(Generic[T]):
         if name in self._runtime:
             return self._runtime[name]
         claims = self._discovered().get(name)
+        if not claims and name in self.renamed:
+            new, why = self.renamed[name]
+            raise self.error(f"{self.kind} '{name}' was renamed '{new}' ({why})")
         if not claims:
             names = sorted({e.name for e in self.available()})
             raise self.error(f"unknown {self.kind} '{name}' (available: {', '.join(names) or 'none'}); "

@@ -1,10 +1,9 @@
-"""DataModule batches, device-side image conversion, collate padding, action statistics, box cap."""
+"""DataModule batches, device-side image conversion, collate padding, box cap."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 import pytest
 import torch
 
@@ -85,24 +84,6 @@ def test_collate_pads_boxes_with_masks():
     assert batch["gt_instance"].tolist() == [[0, -1, -1], [0, 1, 2]]
     assert batch["gt_boxes"][0, 1:].abs().sum() == 0 and not batch["gt_fut_boxes_mask"][0, :, 1:].any()
     assert batch["sample_token"] == ["s1", "s3"] and batch["command"].tolist() == [2, 2]
-
-
-def test_action_stats_match_deltas_of_the_train_split(datamodule):
-    deltas = []
-    ds = datamodule.datasets["train"]
-    for i in range(len(ds)):
-        traj, mask = ds[i]["ego_fut_traj"].numpy(), ds[i]["ego_fut_mask"].numpy()
-        previous = np.zeros(2)
-        for step in range(6):
-            if not mask[step]:
-                break
-            deltas.append(traj[step] - previous)
-            previous = traj[step]
-    deltas = np.array(deltas)
-    stats = datamodule.action_stats()
-    np.testing.assert_allclose(stats["mean"].numpy(), deltas.mean(0), rtol=1e-4, atol=1e-5)
-    np.testing.assert_allclose(stats["std"].numpy(), deltas.std(0), rtol=1e-4, atol=1e-5)
-    assert stats["mean"][1] > 1.0  # the ego drives forward (+y)
 
 
 def small(tiny_synth, cache, **kwargs) -> NuScenesDataModule:

@@ -59,9 +59,6 @@ class OneSample:
             extras={"flag": np.array(5, np.int64)},
         )
 
-    def future_waypoints(self, sample_token: str):
-        raise AssertionError("not used by the builder")
-
 
 @pytest.fixture(scope="module")
 def built():

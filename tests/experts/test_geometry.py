@@ -3,7 +3,6 @@ import torch
 from toy import toy
 
 from vlga.experts.geometry import GeometryConfig, GeometryExpert
-from vlga.experts.perception import PerceptionConfig, PerceptionExpert
 from vlga.mot import MoT
 
 
@@ -53,9 +52,9 @@ def test_backbone_is_frozen_and_stays_in_eval():
 def test_runs_in_the_mot_after_u_and_p_and_trains_only_its_own_parts():
     g = geometry()
     u = toy("x", hidden=64, ffn=128)
-    p = PerceptionExpert(PerceptionConfig())
+    p = toy("y")  # a stand-in P stream: G reads its tokens, whatever they encode
     mot = MoT({"understanding": u, "perception": p, "geometry": g})
-    batch = batch_for(g) | {"x": torch.randn(2, 5, 8)}
+    batch = batch_for(g) | {"x": torch.randn(2, 5, 8), "y": torch.randn(2, 4, 8)}
     streams = {n: mot.experts[n].embed(batch, {}) for n in mot.names}
     out = mot(streams)
     reads = g.read(out.hidden["geometry"], streams["geometry"], batch)

@@ -12,7 +12,10 @@ def test_builtins_are_discovered_from_metadata_without_import():
     names = {e.name: e for e in experts.available()}
     for builtin in ("understanding", "perception", "geometry", "action"):
         assert names[builtin].origin == "vlga"
-    assert "vlga.experts.action" in names["action"].target
+    assert names["action"].target == "vlga.experts.unidrivevla_action:ActionExpert"
+    assert names["perception"].target == "vlga.experts.unidrivevla_perception:PerceptionExpert"
+    # One expert of each kind: the names UniDriveVLA's P and A had before are not registered beside them.
+    assert not {"unidrivevla_perception", "unidrivevla_action"} & set(names)
 
 
 def test_unknown_name_lists_available_and_how_to_register():
@@ -21,6 +24,16 @@ def test_unknown_name_lists_available_and_how_to_register():
     msg = str(err.value)
     assert "unknown expert 'lidar_expert'" in msg and "action" in msg and "vlga.experts" in msg
     assert "\n" not in msg
+
+
+@pytest.mark.parametrize(("old", "new", "kind"), [("unidrivevla_perception", "perception", "P"),
+                                                  ("unidrivevla_action", "action", "A")])
+def test_a_renamed_expert_names_its_replacement_in_one_line(old, new, kind):
+    with pytest.raises(ExpertRegistryError) as err:
+        experts.get(old)
+    msg = str(err.value)
+    assert msg.startswith(f"expert '{old}' was renamed '{new}' (the paper's {kind}; ") and "\n" not in msg
+    assert experts.get(new).__name__ == ("PerceptionExpert" if kind == "P" else "ActionExpert")
 
 
 def test_pip_installed_plugin_registers_and_builds(with_plugin):
@@ -50,9 +63,8 @@ def test_yaml_config_uses_the_installed_plugin(with_plugin, tmp_path):
         "understanding": tiny["experts"]["understanding"],
         "memory": {"type": "route_memory", "config": {"hidden_size": 24, "intermediate_size": 48, "num_queries": 3,
                                                       "sees": ["understanding"], **heads}},
-        # vlga's own action expert, without the UniDriveVLA one's status size.
-        "action": {"type": "action", "config": {**{k: v for k, v in tiny["experts"]["action"]["config"].items()
-                                                   if k != "status_dims"}, "sees": ["understanding", "memory"]}},
+        "action": {"type": "action", "config": {**tiny["experts"]["action"]["config"],
+                                                "sees": ["understanding", "memory"]}},
     }
     path = tmp_path / "with_plugin.yaml"
     path.write_text(yaml.safe_dump(tiny, sort_keys=False))

@@ -1,5 +1,5 @@
-"""UniDriveVLA's P and A inside vlga's MoT: what they read from upstream, the action stream's mask, and
-one-line errors."""
+"""P and A (UniDriveVLA's) inside vlga's MoT: what they read from upstream, the action stream's mask, A's
+targets and sampler, and one-line errors."""
 
 from __future__ import annotations
 
@@ -7,14 +7,15 @@ import pytest
 import torch
 from toy import toy
 
-from vlga.experts.action import X_T, T
-from vlga.experts.unidrivevla_action import UniDriveVLAActionConfig, UniDriveVLAActionExpert
-from vlga.experts.unidrivevla_perception import UniDriveVLAPerceptionConfig, UniDriveVLAPerceptionExpert
+from vlga.config import ConfigError, from_dict
+from vlga.experts import build
+from vlga.experts.unidrivevla_action import X_T, ActionConfig, ActionExpert, T
+from vlga.experts.unidrivevla_perception import PerceptionConfig, PerceptionExpert
 from vlga.mot import MoT
 
 
-def action(**kw) -> UniDriveVLAActionExpert:
-    return UniDriveVLAActionExpert(UniDriveVLAActionConfig(sees=["x"], **kw)).eval()
+def action(**kw) -> ActionExpert:
+    return ActionExpert(ActionConfig(sees=["x"], **kw)).eval()
 
 
 def hidden(a, batch):
@@ -78,7 +79,7 @@ def test_nine_status_dims_give_the_status_token_the_ego_velocity():
 
 
 def test_perception_names_the_upstream_features_it_needs():
-    p = UniDriveVLAPerceptionExpert(UniDriveVLAPerceptionConfig())
+    p = PerceptionExpert(PerceptionConfig())
     g = torch.Generator().manual_seed(0)
     batch, upstream = p.example_batch(2, g), p.example_upstream(2, g)
     with pytest.raises(KeyError, match=r"upstream\['understanding'\]\['vision_levels'\]"):
@@ -90,7 +91,7 @@ def test_perception_names_the_upstream_features_it_needs():
 
 
 def test_perception_tokens_follow_the_vision_features_and_losses_train_the_front_end():
-    p = UniDriveVLAPerceptionExpert(UniDriveVLAPerceptionConfig())
+    p = PerceptionExpert(PerceptionConfig())
     g = torch.Generator().manual_seed(0)
     batch, upstream = p.example_batch(2, g), p.example_upstream(2, g)
     stream = p.embed(batch, upstream)
@@ -127,12 +128,12 @@ def test_an_unknown_status_layout_names_the_key(expert):
         if expert == "action":
             action(status_layout="carla")
         else:
-            UniDriveVLAPerceptionExpert(UniDriveVLAPerceptionConfig(status_layout="carla"))
+            PerceptionExpert(PerceptionConfig(status_layout="carla"))
 
 
 def _perception_status_loss(layout):
     """P's ego-status loss on its example batch, the two stages' predictions, the target."""
-    p = UniDriveVLAPerceptionExpert(UniDriveVLAPerceptionConfig(status_layout=layout))
+    p = PerceptionExpert(PerceptionConfig(status_layout=layout))
     g = torch.Generator().manual_seed(0)
     batch, upstream = p.example_batch(2, g), p.example_upstream(2, g)
     stream = p.embed(batch, upstream)
@@ -169,3 +170,62 @@ def test_bench2drive_status_loss_ignores_abnormal_speed_and_acceleration():
     kept = out["ego_status"].clone()
     kept[1, 0] += 3.0
     assert not torch.allclose(p.loss({**out, "ego_status": kept}, stream, batch)["ego_status"], loss)
+
+
+def test_training_embed_normalises_the_deltas_and_noises_them_along_the_interpolant():
+    a = action()
+    batch = a.example_batch(2, torch.Generator().manual_seed(0))
+    batch["x"] = torch.randn(2, 5, 8)
+    extras = a.embed(batch, {}).extras
+    fut = batch["ego_fut_traj"]
+    deltas = torch.cat([fut[:, :1], fut[:, 1:] - fut[:, :-1]], dim=1)
+    # UniDriveVLA's nuScenes statistics, σ + 1e-6 as it (de)normalises
+    expected = (deltas - torch.tensor([0.0233, 2.2707])) / (torch.tensor([0.3427, 1.8668]) + 1e-6)
+    torch.testing.assert_close(extras["actions"], expected)
+    t = extras["t"][:, None, None]
+    torch.testing.assert_close(extras["x_t"], t * extras["noise"] + (1 - t) * expected)
+    assert bool(((extras["t"] >= 0.001) & (extras["t"] <= 1.0)).all())
+
+
+def test_generate_integrates_from_the_noise_and_denormalises_to_waypoints():
+    a = action(num_sample_steps=10, delta_mean=[0.0, 2.0], delta_std=[0.5, 1.0])
+    noise, c, times = torch.randn(2, 6, 2), torch.randn(2, 6, 2), []
+
+    def step(overrides):
+        times.append(overrides[T][0].item())
+        return {"velocity": c}
+
+    out = a.generate(step, {"action_noise": noise, "command": torch.zeros(2, dtype=torch.long)}, {})
+    # A constant field: ten Euler steps of -0.1 c from t = 1 land on noise - c, then σ, μ and the running sum.
+    expected = torch.cumsum((noise - c) * (torch.tensor([0.5, 1.0]) + 1e-6) + torch.tensor([0.0, 2.0]), dim=1)
+    torch.testing.assert_close(out["trajectory"], expected)
+    assert times == pytest.approx([1.0 - 0.1 * i for i in range(10)])
+
+
+def test_missing_inputs_and_an_unknown_status_source_are_one_line():
+    a = action()
+    batch = step_batch(a, torch.randn(2, 6, 2))
+    with pytest.raises(KeyError, match=r"action: the history token needs batch\['ego_past_traj'\]"):
+        a.embed({k: v for k, v in batch.items() if k != "ego_past_traj"}, {})
+    training = {k: v for k, v in batch.items() if k not in (X_T, T, "ego_fut_traj")}
+    with pytest.raises(KeyError, match=r"training \(a batch without action_x_t\) needs batch\['ego_fut_traj'\]"):
+        a.embed(training, {})
+    a.ego_status_source = "both"
+    with pytest.raises(ValueError, match="ego_status_source 'both' is not one of gt, predicted"):
+        a.status(batch, {})
+
+
+@pytest.mark.parametrize(("key", "replacement"), [
+    ("num_agent_queries", "P's agents are the sparse front end's anchors, use front_end.num_det"),
+    ("num_map_points", "use front_end.map_points"),
+])
+def test_a_key_of_the_removed_learned_query_perception_names_its_replacement(key, replacement):
+    with pytest.raises(ConfigError) as err:
+        build("perception", "perception", {key: 16})
+    assert str(err.value) == f"model.policy.experts.perception.config: key '{key}' was removed; {replacement}"
+
+
+@pytest.mark.parametrize("config", [PerceptionConfig, ActionConfig])
+def test_removed_checkpoint_keys_fail_in_one_line_naming_the_key(config):
+    with pytest.raises(ConfigError, match=r"^model\.experts\.x\.config: unknown key 'freeze_checkpoint'"):
+        from_dict(config, {"freeze_checkpoint": True}, "model.experts.x.config")

@@ -1,11 +1,11 @@
 import pytest
 import torch
 
-from vlga.nn.flow_matching import euler_sample, interpolate, masked_mse, sample_time, training_point, velocity_target
+from vlga.nn.flow_matching import euler_sample, interpolate, sample_time, training_point
 from vlga.nn.time_embedding import sinusoidal_time_embedding
 
 
-def test_interpolant_endpoints_and_target_is_its_time_derivative():
+def test_interpolant_endpoints_and_its_time_derivative_is_eps_minus_a():
     a, eps = torch.randn(3, 6, 2), torch.randn(3, 6, 2)
     assert torch.allclose(interpolate(a, eps, torch.zeros(3)), a)
     assert torch.allclose(interpolate(a, eps, torch.ones(3)), eps)
@@ -16,8 +16,7 @@ def test_interpolant_endpoints_and_target_is_its_time_derivative():
         interpolate(a.double(), eps.double(), t.double() + h)
         - interpolate(a.double(), eps.double(), t.double())
     ) / h
-    assert torch.allclose(finite_diff, velocity_target(a, eps).double(), atol=1e-6)
-    assert torch.allclose(velocity_target(a, eps), eps - a)
+    assert torch.allclose(finite_diff, (eps - a).double(), atol=1e-6)
 
 
 def test_time_is_scaled_beta_in_range_with_the_right_mean():
@@ -42,12 +41,6 @@ def test_euler_linear_fields_match_their_closed_forms():
     assert torch.allclose(got, x1 - 0.55)
     # One step is plain x1 − v(x1, 1).
     assert torch.allclose(euler_sample(lambda x, t: 2 * x + t[:, None, None], x1, 1), x1 - (2 * x1 + 1))
-
-
-def test_masked_mse_ignores_masked_steps():
-    pred, target = torch.zeros(1, 3, 2), torch.tensor([[[1.0, 1.0], [2.0, 0.0], [100.0, 100.0]]])
-    mask = torch.tensor([[True, True, False]])
-    assert masked_mse(pred, target, mask).item() == pytest.approx((1 + 1 + 4 + 0) / 4)
 
 
 def test_time_embedding_layout():

@@ -95,14 +95,19 @@ def test_bad_config_key_is_one_line(workdir):
     assert code == 2 and len(err) == 1 and "loss_wieghts" in err[0]
 
 
-def test_unknown_expert_is_one_line(workdir):
+@pytest.mark.parametrize(("typed", "message"), [
+    ("percepton", "unknown expert 'percepton' (available: action, geometry, perception"),
+    # The name UniDriveVLA's P had before it took the canonical one.
+    ("unidrivevla_perception", "expert 'unidrivevla_perception' was renamed 'perception' (the paper's P;"),
+])
+def test_unknown_or_renamed_expert_is_one_line_naming_its_replacement(workdir, typed, message):
     cfg = workdir / "configs/model/tiny.yaml"
     text = cfg.read_text()
-    assert "type: unidrivevla_perception" in text
-    cfg.write_text(text.replace("type: unidrivevla_perception", "type: unidrivevla_percepton"))
+    assert "type: perception\n" in text
+    cfg.write_text(text.replace("type: perception\n", f"type: {typed}\n"))
     code, err = vlga("fit", "--config", "configs/geometry_stage.yaml", *fast())
     assert code == 2 and len(err) == 1, err
-    assert "unknown expert 'unidrivevla_percepton'" in err[0] and "unidrivevla_perception" in err[0]
+    assert message in err[0]
 
 
 def test_bad_expert_config_key_is_one_line(workdir):

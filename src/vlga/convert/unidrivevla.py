@@ -45,11 +45,12 @@ from vlga.backbones.unidrivevla.checkpoint import (
 )
 from vlga.cli_args import ArgumentParser
 from vlga.experts import registry
-from vlga.experts.unidrivevla_action import UniDriveVLAActionConfig
+from vlga.experts.unidrivevla_action import ActionConfig
 from vlga.policy import ExpertSpec, load_policy_config
 from vlga.weights import CheckpointError
 
-ROLES = {"understanding": "understanding", "unidrivevla_perception": "perception", "unidrivevla_action": "action"}
+#: The expert types a UniDriveVLA checkpoint converts into; each writes the file of its name.
+ROLES = ("understanding", "perception", "action")
 #: UniDriveVLA's ``lora_cfg``: r = 64, lora_alpha = 128 in every released stage config.
 DEFAULT_LORA_ALPHA = 128.0
 DEFAULT_MODEL = "configs/model/vlga_base.yaml"
@@ -98,8 +99,8 @@ def expected_tensors(model_config: str | Path) -> dict[str, dict[str, tuple[int,
     found: dict[str, dict[str, tuple[int, ...]]] = {}
     for name, spec in config.experts.items():
         spec = spec if isinstance(spec, ExpertSpec) else ExpertSpec(**spec)
-        role = ROLES.get(spec.type)
-        if role is None:
+        role = spec.type
+        if role not in ROLES:
             continue
         if role in found:
             raise CheckpointError(f"{model_config}: two experts of type '{spec.type}'")
@@ -109,10 +110,9 @@ def expected_tensors(model_config: str | Path) -> dict[str, dict[str, tuple[int,
             expert = registry.build(name, spec.type, block)
         shapes = {k: tuple(v.shape) for k, v in expert.state_dict().items()}
         found[role] = {checkpoint_key(k): s for k, s in shapes.items()} if role == "understanding" else shapes
-    missing = [r for r in ROLES.values() if r not in found]
+    missing = [r for r in ROLES if r not in found]
     if missing:
-        raise CheckpointError(f"{model_config}: no expert of type "
-                              f"'{next(t for t, r in ROLES.items() if r == missing[0])}' to convert into")
+        raise CheckpointError(f"{model_config}: no expert of type '{missing[0]}' to convert into")
     return found
 
 
@@ -268,10 +268,10 @@ def convert(checkpoint: str | Path, out: str | Path, qwen: str | Path, model_con
 def _action_config(model_config: str | Path) -> dict:
     for spec in load_policy_config(str(model_config)).experts.values():
         spec = spec if isinstance(spec, ExpertSpec) else ExpertSpec(**spec)
-        if spec.type == "unidrivevla_action":
-            defaults = UniDriveVLAActionConfig()
+        if spec.type == "action":
+            defaults = ActionConfig()
             return {k: spec.config.get(k, getattr(defaults, k)) for k in ("delta_mean", "delta_std")}
-    raise CheckpointError(f"{model_config}: no expert of type 'unidrivevla_action'")
+    raise CheckpointError(f"{model_config}: no expert of type 'action'")
 
 
 def main(argv: list[str]) -> int:

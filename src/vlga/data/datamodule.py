@@ -6,13 +6,11 @@ from pathlib import Path
 from typing import Any
 
 from vlga.data.dataset import NuScenesDataset
-from vlga.data.nuscenes_source import NuScenesSource
-from vlga.data.prepare import build_index, load_prepared
+from vlga.data.prepare import load_prepared
 from vlga.data.sample import SampleConfig
 from vlga.data.sample_datamodule import SampleDataModule
 from vlga.data.synth.cache import DEMO_VERSION, cache_dir, demo_root
 from vlga.data.synth.writer import synth_config
-from vlga.data.tables import NuScenesTables
 
 
 class NuScenesDataModule(SampleDataModule):
@@ -82,9 +80,3 @@ class NuScenesDataModule(SampleDataModule):
             cache_root=self._cache_root(),
             max_boxes=self.max_boxes,
         )
-
-    def train_source(self) -> tuple[NuScenesSource, list[str]]:
-        """The raw tables' train keyframes (with a prepared directory too: the statistics read no sensor)."""
-        tables = NuScenesTables(*self._root_and_version())
-        entries = build_index(tables, [self.train_split])
-        return NuScenesSource(tables, self.config), [e.sample_token for e in entries]

@@ -65,12 +65,6 @@ class NuScenesSource:
             scene_description=scene.get("description"),
         )
 
-    def future_waypoints(self, sample_token: str) -> tuple[np.ndarray, np.ndarray]:
-        t = self.tables
-        sample = t.get("sample", sample_token)
-        global_to_lidar = invert_pose(t.frame(t.keyframe_data(sample, LIDAR)).sensor_to_global)
-        return waypoints(t, neighbour_samples(t, sample, self.config.fut_steps, "next"), global_to_lidar)
-
     def _camera(self, sd: Record, cam: str, global_to_lidar: np.ndarray) -> CameraView:
         native_hw = (int(sd.get("height", 0)), int(sd.get("width", 0)))
         if min(native_hw) <= 0:

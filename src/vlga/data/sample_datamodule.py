@@ -1,4 +1,4 @@
-"""The LightningDataModule each source specialises: loaders, sampler, collate, float images, action stats."""
+"""The LightningDataModule each source specialises: loaders, sampler, collate, float images."""
 
 from __future__ import annotations
 
@@ -8,18 +8,16 @@ import lightning as L
 import torch
 from torchdata.stateful_dataloader import StatefulDataLoader
 
-from vlga.data.action_stats import action_stats
 from vlga.data.collate import BatchTransform, Collate, SampleTransform
 from vlga.data.past_noise import PastGnssNoise
 from vlga.data.sample_dataset import SampleDataset
 from vlga.data.sampler import EpochShuffleSampler
-from vlga.data.source import SampleSource
 
 
 class SampleDataModule(L.LightningDataModule, ABC):
     """Train/val loaders over a source's splits; images travel as uint8 and become float [0, 1] on the device.
 
-    Subclasses build a split's dataset and name the train split's samples for the action statistics.
+    Subclasses build a split's dataset.
     ``transforms`` (set before the loaders are built) run on every item in the loader workers before
     collation, in order; ``processor`` (the policy's, set by VLGAModule.setup) on each collated batch there.
     ``shuffle_seed``: training order is a function of (seed, epoch) only, so resumed runs match.
@@ -56,10 +54,6 @@ class SampleDataModule(L.LightningDataModule, ABC):
     @abstractmethod
     def make_dataset(self, split: str) -> SampleDataset:
         """The dataset of ``split`` (built once per split, then reused)."""
-
-    @abstractmethod
-    def train_source(self) -> tuple[SampleSource, list[str]]:
-        """The source and the sample tokens of the train split, in dataset order."""
 
     def _dataset(self, split: str) -> SampleDataset:
         if split not in self.datasets:
@@ -103,11 +97,3 @@ class SampleDataModule(L.LightningDataModule, ABC):
         """uint8 images (B, V, 3, H, W) -> float32 in [0, 1], on whatever device the batch now lives."""
         batch["images"] = batch["images"].to(torch.float32).div_(255.0)
         return batch
-
-    def action_stats(self) -> dict[str, torch.Tensor]:
-        """Per-step ego waypoint deltas over the train split -> {"mean": (2,), "std": (2,)} metres (x, y)."""
-        source, tokens = self.train_source()
-        stats = action_stats(
-            (source.future_waypoints(token) for token in tokens), f"{source.root}: split {self.train_split!r}"
-        )
-        return {"mean": torch.from_numpy(stats["mean"]), "std": torch.from_numpy(stats["std"])}

@@ -85,7 +85,3 @@ class SampleSource(Protocol):
     def read(self, sample_token: str) -> SourceSample:
         """Everything the builder needs for one sample."""
         ...
-
-    def future_waypoints(self, sample_token: str) -> tuple[np.ndarray, np.ndarray]:
-        """(T, 2) float32 future ego waypoints and (T,) validity, reading no sensor (action statistics)."""
-        ...

@@ -16,7 +16,12 @@ class ExpertRegistryError(RegistryError):
     pass
 
 
-REGISTRY: Registry[type[Expert]] = Registry(GROUP, Expert, "expert", ExpertRegistryError)
+#: Names a config may still carry from before UniDriveVLA's experts took the canonical ones (CHANGELOG).
+RENAMED = {
+    "unidrivevla_perception": ("perception", "the paper's P; the learned-query look-alike was removed"),
+    "unidrivevla_action": ("action", "the paper's A; the summed-conditioning look-alike was removed"),
+}
+REGISTRY: Registry[type[Expert]] = Registry(GROUP, Expert, "expert", ExpertRegistryError, RENAMED)
 available, register, unregister, get = REGISTRY.available, REGISTRY.register, REGISTRY.unregister, REGISTRY.get
 
 

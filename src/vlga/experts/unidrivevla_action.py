@@ -1,5 +1,10 @@
 """Action expert A as UniDriveVLA builds it (the paper's A, inherited and unfrozen in the joint stage).
 
+This is VLGA's only A. Paper App. A describes its conditioning (ego status, past trajectory, flow time) as
+projections summed into the action tokens; the paper's A is inherited from UniDriveVLA, weights included, and
+those weights embed the same inputs as separate status / history tokens with concat-fused time, so vlga builds
+that layout and carries no summed variant (it could load none of the inherited weights).
+
 Tokens [history], status, 6 actions (``QwenVL3APlanningHead.embed_suffix``): the status token embeds the
 one-hot command and the 6-d ego status (GT, or P's prediction in the without-ego-status protocol); each action
 token fuses its noisy normalised delta with the flow time by concat + MLP. Visibility inside the stream follows
@@ -25,29 +30,54 @@ from vlga.backbones.unidrivevla.ego_status import (
     ego_status_from_batch,
     example_status_inputs,
 )
-from vlga.conventions.horizon import NUM_COMMANDS
-from vlga.experts.action import X_T, ActionConfig, ActionExpert, T, require
-from vlga.experts.base import Expert, StepFn, Stream
+from vlga.conventions.horizon import NUM_COMMANDS, NUM_FUTURE_STEPS, NUM_PAST_STEPS
+from vlga.experts.base import Expert, ExpertConfig, StepFn, Stream
 from vlga.heads.min_snr_flow import min_snr_flow_loss
 from vlga.heads.unidrivevla_conditioning import ActionTokens
 from vlga.heads.waypoints import waypoints_to_deltas
 from vlga.nn.flow_matching import euler_sample, training_point
 
+EGO_STATUS_SOURCES = ("gt", "predicted")
+X_T, T = "action_x_t", "action_t"  # batch overrides: (B, S, 2) normalised noisy deltas and (B,) flow time
+
+
+def require(batch: Mapping[str, Any], keys: tuple[str, ...], why: str) -> None:
+    missing = [k for k in keys if k not in batch]
+    if missing:
+        raise KeyError(f"action: {why} needs batch['{missing[0]}']")
+
+
+def check_source(source: str) -> None:
+    if source not in EGO_STATUS_SOURCES:
+        raise ValueError(f"ego_status_source '{source}' is not one of {', '.join(EGO_STATUS_SOURCES)}")
+
 
 @dataclass
-class UniDriveVLAActionConfig(ActionConfig):
-    """The flow-time and sampling fields of :class:`ActionConfig`, plus: history_token: a token for the past
-    waypoints (nuScenes model; its Bench2Drive model has none).
+class ActionConfig(ExpertConfig):
+    """num_future_steps / num_past_steps at 0.5 s; num_sample_steps: Euler steps of generate. time_beta_*: the
+    training flow time t ~ Beta(alpha, beta), scaled to (t_min, 1); time_*_period: the sin/cos time embedding's
+    periods. history_token: a token for the past waypoints (nuScenes model; its Bench2Drive model has none).
     command_key / num_commands: the batch key of the navigation command and its classes (3; Bench2Drive: 6,
     ``command_b2d``). delta_mean / delta_std: fixed normalisation of the per-step deltas, metres (Bench2Drive:
     [-0.0222, 2.0249] / [0.6720, 1.8586]). min_snr_gamma, waypoint_loss_weight, waypoint_grad_window: the loss.
     ego_status_source: "gt" (from the batch, vlga.backbones.unidrivevla.ego_status) or "predicted" (the
-    ``perception_source`` expert's ``ego_status`` read-out). status_layout: which release's status values
-    the GT status holds, ``nuscenes`` or ``bench2drive`` (vlga.backbones.unidrivevla.ego_status); status_dims:
-    how many (6; ``nuscenes`` takes up to 9, the converter's leading entries: 7-9 are the ego velocity).
+    ``perception_source`` expert's ``ego_status`` read-out); the expert's ego_status_source attribute starts as
+    this and may be switched at evaluation. status_layout: which release's status values the GT status holds,
+    ``nuscenes`` or ``bench2drive`` (vlga.backbones.unidrivevla.ego_status); status_dims: how many (6;
+    ``nuscenes`` takes up to 9, the converter's leading entries: 7-9 are the ego velocity).
     checkpoint: this expert's weights (vlga layout, from ``vlga convert-unidrivevla``), loaded strictly at
     build time; they train in the joint stage."""
 
+    sees: list[str] = field(default_factory=lambda: ["understanding", "perception", "geometry"])
+    num_future_steps: int = NUM_FUTURE_STEPS
+    num_past_steps: int = NUM_PAST_STEPS
+    num_sample_steps: int = 10
+    time_beta_alpha: float = 1.5
+    time_beta_beta: float = 1.0
+    t_min: float = 0.001
+    time_min_period: float = 4e-3
+    time_max_period: float = 4.0
+    ego_status_source: str = "gt"
     pattern: str = "block_causal"
     history_token: bool = True
     command_key: str = "command"
@@ -63,11 +93,11 @@ class UniDriveVLAActionConfig(ActionConfig):
     checkpoint: str | None = None
 
 
-class UniDriveVLAActionExpert(Expert):
-    Config = UniDriveVLAActionConfig
+class ActionExpert(Expert):
+    Config = ActionConfig
     loss_names = ("flow",)
 
-    def __init__(self, config: UniDriveVLAActionConfig):
+    def __init__(self, config: ActionConfig):
         if config.pattern != "block_causal":
             raise ValueError("action: UniDriveVLA's action stream is block_causal (history | status + actions)")
         check_layout(config.status_layout, "action.status_layout", config.status_dims, "action.status_dims")
@@ -87,7 +117,7 @@ class UniDriveVLAActionExpert(Expert):
     def external_weights(self) -> dict[str, str]:
         return {"": self.config.checkpoint} if self.config.checkpoint else {}
 
-    _check_source = staticmethod(ActionExpert._check_source)
+    _check_source = staticmethod(check_source)
 
     def normalise(self, deltas_m: Tensor) -> Tensor:
         return (deltas_m - self.delta_mean) / self.delta_std

@@ -1,4 +1,5 @@
-"""Perception expert P as UniDriveVLA builds it: image-derived sparse instances through Qwen3 MoT layers.
+"""Perception expert P as UniDriveVLA builds it: image-derived sparse instances through Qwen3 MoT layers
+(VLGA's only P: the paper inherits it, frozen, with UniDriveVLA's weights).
 
 embed: U's shared raw vision levels and the camera geometry go through the sparse front end (feature fusion,
 stage-1 unified decoder) to P's tokens det | map | occupancy | ego | motion. read: P's output, down-projected,
@@ -10,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import torch
 import torch.nn.functional as F
@@ -36,7 +37,7 @@ from vlga.nn.set_loss import set_loss
 
 
 @dataclass
-class UniDriveVLAPerceptionConfig(ExpertConfig):
+class PerceptionConfig(ExpertConfig):
     """front_end: the sparse front end (sizes, key points, anchors). vision_source: the expert whose shared
     ``vision_levels`` feed it (U). occupancy_head: vlga's BEV occupancy head on the occupancy tokens (trained
     in the baseline stage; UniDriveVLA decodes them with an OccWorld VAE instead, which vlga does not carry, so
@@ -44,6 +45,17 @@ class UniDriveVLAPerceptionConfig(ExpertConfig):
     status_dims`` of them) the read-out predicts and is supervised with, ``nuscenes`` or ``bench2drive``
     (vlga.backbones.unidrivevla.ego_status). checkpoint: this expert's weights (safetensors, vlga layout, as
     written by ``vlga convert-unidrivevla``), loaded strictly (whether they train is ``model.stage``'s decision)."""
+
+    #: Keys of the learned-query P vlga carried before this one (removed, CHANGELOG) -> what replaces them.
+    removed_keys: ClassVar[dict[str, str]] = {
+        "num_agent_queries": "P's agents are the sparse front end's anchors, use front_end.num_det",
+        "num_map_queries": "P's map instances are the sparse front end's, use front_end.num_map",
+        "num_occupancy_queries": "P's occupancy queries are the sparse front end's, use front_end.num_occ",
+        "num_ego_queries": "the sparse front end has one ego instance",
+        "num_classes": "use front_end.num_classes",
+        "num_map_classes": "use front_end.num_map_classes",
+        "num_map_points": "use front_end.map_points",
+    }
 
     sees: list[str] = field(default_factory=lambda: ["understanding"])
     front_end: SparsePerceptionConfig = field(default_factory=SparsePerceptionConfig)
@@ -56,11 +68,11 @@ class UniDriveVLAPerceptionConfig(ExpertConfig):
     checkpoint: str | None = None
 
 
-class UniDriveVLAPerceptionExpert(Expert):
-    Config = UniDriveVLAPerceptionConfig
+class PerceptionExpert(Expert):
+    Config = PerceptionConfig
     loss_names = ("detection", "map", "occupancy", "ego_status")
 
-    def __init__(self, config: UniDriveVLAPerceptionConfig):
+    def __init__(self, config: PerceptionConfig):
         check_layout(config.status_layout, "perception.status_layout", config.front_end.status_dims,
                      "perception.front_end.status_dims")
         super().__init__(config)

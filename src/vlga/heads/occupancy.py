@@ -19,7 +19,7 @@ class OccupancyHead(nn.Module):
         super().__init__()
         self.side = math.isqrt(num_queries)
         if self.side * self.side != num_queries:
-            raise ValueError(f"num_occupancy_queries {num_queries} is not a perfect square")
+            raise ValueError(f"occupancy head: {num_queries} occupancy queries are not a perfect square")
         self.cells = cells_per_query
         self.proj = nn.Linear(hidden_size, cells_per_query * cells_per_query)
 

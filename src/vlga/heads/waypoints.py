@@ -1,4 +1,4 @@
-"""Waypoints <-> per-step displacements: Δ_k = w_k − w_{k−1} with w_0 the origin (the ego now)."""
+"""Waypoints -> per-step displacements (the action targets): Δ_k = w_k − w_{k−1}, w_0 the origin (ego now)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,3 @@ def waypoints_to_deltas(waypoints: Tensor) -> Tensor:
     """waypoints (B, S, 2) m -> deltas (B, S, 2) m, the first from the origin."""
     return torch.diff(waypoints, dim=1, prepend=torch.zeros_like(waypoints[:, :1]))
 
-
-def deltas_to_waypoints(deltas: Tensor) -> Tensor:
-    """deltas (B, S, 2) m -> waypoints (B, S, 2) m by cumulative sum from the origin."""
-    return deltas.cumsum(dim=1)

@@ -29,17 +29,6 @@ def training_point(actions: Tensor, alpha: float, beta: float, t_min: float) -> 
     return noise, t, interpolate(actions, noise, t)
 
 
-def velocity_target(actions: Tensor, noise: Tensor) -> Tensor:
-    """u = dx_t/dt = ε − a."""
-    return noise - actions
-
-
-def masked_mse(pred: Tensor, target: Tensor, mask: Tensor) -> Tensor:
-    """pred / target (B, S, K), mask (B, S) bool -> mean squared error over the masked-in elements."""
-    weight = mask.to(pred.dtype)[..., None].expand_as(pred)
-    return ((pred.float() - target.float()).pow(2) * weight).sum() / weight.sum().clamp(min=1)
-
-
 def euler_sample(velocity: Callable[[Tensor, Tensor], Tensor], x_noise: Tensor, num_steps: int) -> Tensor:
     """Integrate dx/dt = velocity(x, t (B,)) from t = 1 to 0: num_steps of x ← x + Δt·v, Δt = −1/num_steps.
 

@@ -85,7 +85,7 @@ class VLGAModule(pl.LightningModule):
         """The callbacks every stage shares; one instance per module, so fit, test and resume share its state."""
         return [self.ema]
 
-    # --- data statistics ------------------------------------------------------------------------------
+    # --- what a fit starts from ------------------------------------------------------------------------
     def setup(self, stage: str) -> None:
         # init_from seeds a *new* fit; evaluation and resumed fits restore their own checkpoint instead.
         resuming = self._trainer is not None and self.trainer.ckpt_path is not None
@@ -94,16 +94,11 @@ class VLGAModule(pl.LightningModule):
 
     def prepare(self, datamodule: Any = None, load_init: bool = True) -> None:
         """What a fit starts from: ``init_from``'s weights (when ``load_init``), and ``datamodule`` handed
-        this policy's batch processor while the planner takes the DataModule's action statistics."""
+        this policy's batch processor."""
         if load_init and self.init_from:
             load_weights(self.policy, self.init_from, strict=self.init_strict)
         if datamodule is not None and hasattr(datamodule, "processor"):  # batches leave the loaders as input
             datamodule.processor = self.policy.processor()
-        name = self.policy.config.planner
-        planner = self.policy.experts[name] if name in self.policy.experts else None
-        if datamodule is not None and hasattr(datamodule, "action_stats") and hasattr(planner, "set_action_stats"):
-            stats = datamodule.action_stats()
-            planner.set_action_stats(stats["mean"], stats["std"])
 
     # --- training -----------------------------------------------------------------------------------
     def on_fit_start(self) -> None:

@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from vlga.convert.unidrivevla import expected_tensors, plan_conversion
-from vlga.experts.unidrivevla_action import UniDriveVLAActionConfig
+from vlga.experts.unidrivevla_action import ActionConfig
 
 DATA = Path(__file__).parent / "data"
 CONFIGS = Path(__file__).parents[3] / "configs" / "model"
@@ -24,7 +24,7 @@ def test_release_key_set_maps_onto_the_model_config(size, config):
     with gzip.open(DATA / f"unidrivevla_{size}_layout.json.gz", "rt") as f:
         layout = json.load(f)["tensors"]
     state = {k: torch.empty(shape, device="meta") for k, shape in layout.items()}
-    defaults = UniDriveVLAActionConfig()
+    defaults = ActionConfig()
     tensors, report = plan_conversion(state, expected_tensors(CONFIGS / config), f"UniDriveVLA {size}",
                                       (defaults.delta_mean, defaults.delta_std))
     assert len(report.mapped) + len(report.merged) + len(report.dropped) == len(layout)

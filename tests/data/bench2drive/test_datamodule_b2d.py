@@ -1,4 +1,4 @@
-"""Bench2Drive behind the shared DataModule: batches in the common format and action statistics."""
+"""Bench2Drive behind the shared DataModule: batches in the common format."""
 
 import json
 
@@ -8,7 +8,7 @@ from vlga.data.bench2drive.datamodule import Bench2DriveDataModule
 from vlga.data.bench2drive.synth import LEAD_CAR_ID, SynthRoute, write_synth_route
 
 
-def test_batches_and_action_stats_from_a_generated_route(tmp_path):
+def test_batches_from_a_generated_route(tmp_path):
     route = SynthRoute(speed_mps=4.0, image_hw=(36, 64))
     write_synth_route(tmp_path, route)
     (tmp_path / "splits.json").write_text(json.dumps({"train": [route.name], "val": [route.name]}))
@@ -19,10 +19,6 @@ def test_batches_and_action_stats_from_a_generated_route(tmp_path):
     assert batch["ego_fut_traj"].shape == (2, 6, 2) and batch["occupancy"].shape == (2, 6, 200, 200)
     # What UniDriveVLA's Bench2Drive ego status reads beyond the common keys reaches the batch.
     assert batch["ego_angular_velocity"].shape == (2, 3) and batch["ego_last_steer"].shape == (2,)
-    stats = dm.action_stats()
-    # Straight at 4 m/s: every 0.5 s delta is (0, 2) m along the LiDAR y axis, so mean (0, 2) and std 0.
-    torch.testing.assert_close(stats["mean"], torch.tensor([0.0, 2.0]), atol=1e-3, rtol=0)
-    assert float(stats["std"].max()) < 1e-3
 
 
 def test_batches_of_samples_with_different_agent_counts(tmp_path):

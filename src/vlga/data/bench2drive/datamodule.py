@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from vlga.data.bench2drive.dataset import Bench2DriveDataset
-from vlga.data.bench2drive.source import Bench2DriveSource
 from vlga.data.sample_datamodule import SampleDataModule
 
 
@@ -33,8 +32,3 @@ class Bench2DriveDataModule(SampleDataModule):
 
     def make_dataset(self, split: str) -> Bench2DriveDataset:
         return Bench2DriveDataset(self.root, split, **self.dataset_args)
-
-    def train_source(self) -> tuple[Bench2DriveSource, list[str]]:
-        """The train routes' (strided) frames, as the train loader sees them."""
-        dataset = self._dataset(self.train_split)
-        return dataset.source, dataset.sample_tokens

@@ -95,11 +95,6 @@ class Bench2DriveSource:
                     "ego_last_steer": np.array(last_steer(anno, path), dtype=np.float32)},
         )
 
-    def future_waypoints(self, sample_token: str) -> tuple[np.ndarray, np.ndarray]:
-        route, t = self._route_and_frame(sample_token)
-        future = [self._frame(route, t + k * self.step) for k in range(1, NUM_FUTURE_STEPS + 1)]
-        return lidar_origins(lidar_world_to_vlga(*self._frame(route, t)), future)
-
     def _route_and_frame(self, sample_token: str) -> tuple[str, int]:
         route, frame = sample_token.rsplit("/", 1)
         return route, int(frame)

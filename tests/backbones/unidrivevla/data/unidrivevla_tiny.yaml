@@ -19,7 +19,7 @@ experts:
       vision: {depth: 4, hidden_size: 24, intermediate_size: 48, num_heads: 2, out_hidden_size: 64,
                num_position_embeddings: 64, deepstack_visual_indexes: [0, 1, 2]}
   perception:
-    type: unidrivevla_perception
+    type: perception
     config:
       hidden_size: 32
       intermediate_size: 64
@@ -33,6 +33,6 @@ experts:
                   num_occ: 625, map_points: 4, box_encoder_dims: [8, 2, 2, 4], num_layers: 6,
                   num_stage1_layers: 3}
   action:
-    type: unidrivevla_action
+    type: action
     config: {hidden_size: 32, intermediate_size: 64, num_layers: 3, num_heads: 2, num_kv_heads: 1, head_dim: 128,
              sees: [understanding, perception]}
