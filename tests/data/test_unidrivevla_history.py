@@ -23,7 +23,7 @@ from vlga.data.nuscenes_source import nuscenes_builder
 from vlga.data.sample import SampleConfig
 from vlga.data.tables import NuScenesTables
 from vlga.experts.understanding import UnderstandingConfig, UnderstandingExpert
-from vlga.experts.unidrivevla_action import UniDriveVLAActionConfig, UniDriveVLAActionExpert
+from vlga.experts.unidrivevla_action import ActionConfig, ActionExpert
 from vlga.text.prompt import COMMAND_TEXT, USER_PROMPT
 
 VERSION = "v1.0-mini"
@@ -132,7 +132,7 @@ def test_the_scene_covers_the_back_extrapolated_keyframes(scene):
 
 def test_the_history_token_reads_unidrivevlas_hist_traj(scene):
     batch, golden = scene
-    action = UniDriveVLAActionExpert(UniDriveVLAActionConfig(
+    action = ActionExpert(ActionConfig(
         hidden_size=32, intermediate_size=64, num_layers=1, num_heads=2, num_kv_heads=1, head_dim=16))
     np.testing.assert_allclose(action.processor(batch)["hist_traj"].numpy(), golden, atol=2e-5, rtol=0)
 
