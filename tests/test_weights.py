@@ -87,3 +87,17 @@ def test_info_kinds():
     assert TensorInfo.of(torch.zeros(2, dtype=torch.bfloat16)).kind == "float"
     assert TensorInfo.of(torch.zeros(2, dtype=torch.int32)).kind == "integer"
     assert TensorInfo.of(torch.zeros(2, dtype=torch.bool)).kind == "bool"
+
+
+def test_quantized_weights_are_dtype_kinds_of_their_own():
+    target = nn.Linear(3, 4)
+    target.register_buffer("q", torch.zeros(4, 3, dtype=torch.int8))
+    target.register_buffer("f8", torch.zeros(4, 3, dtype=torch.float8_e4m3fn))
+    good = {k: v.clone() for k, v in target.state_dict().items()}
+    weights.load(target, good, "w")
+    for key, value, expects in (("q", torch.zeros(4, 3, dtype=torch.long), "int8"),
+                                ("q", torch.zeros(4, 3, dtype=torch.float8_e4m3fn), "int8"),
+                                ("f8", torch.zeros(4, 3), "fp8"), ("weight", torch.zeros(4, 3, dtype=torch.int8), "float"),
+                                ("weight", torch.zeros(4, 3, dtype=torch.float8_e4m3fn), "float")):
+        with pytest.raises(CheckpointError, match=f"'{key}' is {value.dtype}, the model expects {expects}"):
+            weights.load(target, {**good, key: value}, "w")

@@ -13,6 +13,7 @@ from vlga import weights
 from vlga.atomic import atomic_write_bytes
 from vlga.config import from_dict
 from vlga.policy import EXPERTS_PREFIX, PolicyConfig, VLGAPolicy, load_policy_config
+from vlga.quantization import quantize_frozen
 from vlga.weights import CheckpointError
 
 
@@ -78,10 +79,12 @@ def load_weights(policy: VLGAPolicy, source: str | Path | Checkpoint, strict: bo
     weights.load(policy, ckpt.state, str(ckpt.path), strict=strict, optional=optional)
 
 
-def load_policy(checkpoint: str | Path, config_path: str | None = None) -> VLGAPolicy:
+def load_policy(checkpoint: str | Path, config_path: str | None = None, quantize: str = "none") -> VLGAPolicy:
     """A policy with its weights, from a Lightning ``.ckpt`` (its own policy config and dropped experts
     unless ``config_path`` is given) or from an exported ``.safetensors`` plus the ``configs/model/*.yaml``
-    it was built from (with the dropped experts removed)."""
+    it was built from (with the dropped experts removed). ``quantize`` (:mod:`vlga.quantization`): a
+    ``.ckpt``'s float weights are quantized after loading; an export must hold the weights as the model runs
+    them (``vlga export --quantize``), and loads strictly into the quantized model."""
     ckpt = Checkpoint.read(checkpoint)
     hp, drop = ckpt.hyper_parameters, ()
     if config_path:
@@ -94,7 +97,12 @@ def load_policy(checkpoint: str | Path, config_path: str | None = None) -> VLGAP
     else:
         raise CheckpointError(f"{ckpt.path}: a .safetensors export needs the model config (planner_config)")
     policy = VLGAPolicy(config, where, drop, f"{ckpt.path}:hyper_parameters.drop_experts")
-    load_weights(policy, ckpt)
+    if ckpt.path.suffix == ".ckpt":
+        load_weights(policy, ckpt)
+        quantize_frozen(policy, quantize)
+    else:
+        quantize_frozen(policy, quantize)
+        load_weights(policy, ckpt)
     return policy
 
 

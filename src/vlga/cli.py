@@ -213,12 +213,15 @@ def export_main(argv: list[str]) -> int:
     p.add_argument("--ckpt", required=True, help="a .ckpt file or a run directory (its newest last.ckpt)")
     p.add_argument("--out", required=True, help="output .safetensors path (not overwritten without --force)")
     p.add_argument("--force", action="store_true", help="replace an existing --out file")
+    p.add_argument("--quantize", default="none", choices=("none", "int8", "fp8"),
+                   help="write the frozen experts' weights quantized (U, P, G's backbone: int8 or FP8 with "
+                        "per-channel scales); load them with the same quantize setting")
     args = p.parse_args(argv)
     from vlga.checkpoints import check_export_target, export_safetensors, latest_checkpoint, load_policy
 
     check_export_target(args.out, args.force)  # before the policy is built, not after
     src = latest_checkpoint(args.ckpt)
-    out = export_safetensors(load_policy(src), args.out, overwrite=args.force)
+    out = export_safetensors(load_policy(src, quantize=args.quantize), args.out, overwrite=args.force)
     print(f"exported {src} -> {out}")
     return 0
 

@@ -5,7 +5,7 @@ and the first bad key.
 
 Dtype policy: floating-point tensors may change precision (cast into the module's dtype on copy, or kept as
 stored with ``keep_dtype``, e.g. a bf16 VLM built on the meta device); a float tensor for an integer or bool
-entry, or the reverse, is an error.
+entry, or the reverse, is an error; so is a float tensor for a quantized (int8 or FP8) entry, or the reverse.
 """
 
 from __future__ import annotations
@@ -20,6 +20,9 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file
 from torch import Tensor, nn
+
+
+_FP8_DTYPES = (torch.float8_e4m3fn, torch.float8_e5m2)
 
 
 class CheckpointError(ValueError):
@@ -39,8 +42,14 @@ class TensorInfo:
 
     @property
     def kind(self) -> str:
+        """float | fp8 | int8 | integer | bool: quantized weights (int8, FP8) are kinds of their own, so a float
+        file never loads into a quantized layer (or the reverse) by a silent cast."""
+        if self.dtype in _FP8_DTYPES:
+            return "fp8"
         if self.dtype.is_floating_point:
             return "float"
+        if self.dtype == torch.int8:
+            return "int8"
         return "bool" if self.dtype == torch.bool else "integer"
 
 

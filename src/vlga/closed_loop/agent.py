@@ -82,7 +82,7 @@ class VLGAAgent(AutonomousAgent):
 
     def _load_planner(self) -> Planner:
         """The trained policy the config names; a baseline agent overrides this."""
-        return load_planner(self.cfg.planner_config, self.cfg.checkpoint)
+        return load_planner(self.cfg.planner_config, self.cfg.checkpoint, self.cfg.quantize)
 
     def _metric_recorder(self) -> MetricInfoRecorder | None:
         """``<metric_dir or $SAVE_PATH>/<save name>/metric_info.json``; None when neither is set."""

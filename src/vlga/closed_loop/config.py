@@ -6,6 +6,7 @@ Example::
     planner_config: configs/model/vlga_base.yaml    # relative paths are relative to this file
     ego_status_source: none                   # sensors | none | predicted
     dtype: bfloat16                           # bfloat16 | float32
+    quantize: none                            # none | int8 | int8_dynamic | fp8: the frozen U / P / G backbone
     rig: bench2drive                          # bench2drive | synth (vlga.closed_loop.rigs.RIGS)
     controller: {turn: {kp: 0.75, ki: 0.75, kd: 0.3, window: 40}, aim_rule: segment_midpoint,
                  max_speed_mps: 5.0}         # the zoo's UniAD agent's throttle cut; VAD's is none (null)
@@ -22,6 +23,7 @@ import yaml
 from vlga.closed_loop.pid import AIM_RULES, ControllerConfig
 from vlga.closed_loop.rigs import RIGS
 from vlga.config import ConfigError, from_dict
+from vlga.nn.quantized import MODES as QUANTIZE_MODES
 
 #: ``sensors``: measured speed / IMU fill the ego status. ``none`` / ``predicted``: the ego-status keys are
 #: zeroed so no measurement reaches the model (the open-loop "without ego status" protocol); the value is
@@ -45,6 +47,9 @@ class AgentConfig:
     planner_config: str | None = None  # the model YAML; needed for a .safetensors export, not for a .ckpt
     ego_status_source: str = "sensors"
     dtype: str = "bfloat16"
+    #: The frozen experts' weights (vlga.quantization): a .ckpt is quantized on load; an export must have
+    #: been written with the same setting (`vlga export --quantize`).
+    quantize: str = "none"
     device: str = "cuda"
     rig: str = "bench2drive"
     image_size: tuple[int, int] = (544, 960)
@@ -103,6 +108,8 @@ def load_agent_config(path: str | Path) -> AgentConfig:
     if cfg.controller.aim_rule not in AIM_RULES:
         raise ConfigError(f"{path}.controller.aim_rule: '{cfg.controller.aim_rule}' is not one of "
                           f"{', '.join(AIM_RULES)}")
+    if cfg.quantize not in QUANTIZE_MODES:
+        raise ConfigError(f"{path}.quantize: '{cfg.quantize}' is not one of {', '.join(QUANTIZE_MODES)}")
     if cfg.dtype not in DTYPES:
         raise ConfigError(f"{path}.dtype: '{cfg.dtype}' is not one of {', '.join(DTYPES)}")
     return cfg

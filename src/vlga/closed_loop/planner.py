@@ -48,7 +48,8 @@ class CheckpointPlanner:
         return self.policy.plan(self.processor(batch), ego_status_source=source)["trajectory"].float()
 
 
-def load_planner(config_path: str | None, checkpoint: str) -> CheckpointPlanner:
+def load_planner(config_path: str | None, checkpoint: str, quantize: str = "none") -> CheckpointPlanner:
     """A planner from a Lightning ``.ckpt`` (its own policy config; ``config_path`` may be None) or from an
-    exported ``.safetensors`` plus the ``configs/model/*.yaml`` it was trained with."""
-    return CheckpointPlanner(load_policy(checkpoint, config_path))
+    exported ``.safetensors`` plus the ``configs/model/*.yaml`` it was trained with; ``quantize``: the frozen
+    experts' weights (:func:`vlga.checkpoints.load_policy`)."""
+    return CheckpointPlanner(load_policy(checkpoint, config_path, quantize))

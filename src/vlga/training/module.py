@@ -19,6 +19,7 @@ from vlga.config import from_dict
 from vlga.metrics.baselines import constant_velocity_baseline
 from vlga.metrics.planning import SETTING_OF_SOURCE
 from vlga.policy import PolicyConfig, VLGAPolicy
+from vlga.quantization import check_mode, quantize_frozen
 from vlga.sharding import shard_policy
 from vlga.training.callbacks import EMA
 from vlga.training.checkpointing import counted_steps
@@ -44,12 +45,13 @@ class VLGAModule(pl.LightningModule):
     whose latest ``last.ckpt`` is used); init_strict: False allows keys missing from / unknown to init_from
     (e.g. a geometry stage starting from a baseline run that had no G), never mis-shaped ones;
     drop_experts: experts of ``policy`` this run leaves out (ablations, e.g. no G); eval_ego_sources:
-    ego-status protocols of ``vlga test``."""
+    ego-status protocols of ``vlga test``; eval_quantize: ``vlga test`` / ``predict`` run the frozen experts
+    quantized (none | int8 | int8_dynamic | fp8; :mod:`vlga.quantization`), from the checkpoint's float weights."""
 
     def __init__(self, policy: PolicyConfig, stage: Stage, optimizer: OptimizerConfig | None = None,
                  ema: EMAConfig | None = None, init_from: str | None = None, init_strict: bool = True,
                  drop_experts: list[str] | None = None, eval_ego_sources: list[str] | None = None,
-                 report_dir: str | None = None):
+                 report_dir: str | None = None, eval_quantize: str = "none"):
         super().__init__()
         optimizer = optimizer or OptimizerConfig()
         ema = ema or EMAConfig()
@@ -58,7 +60,7 @@ class VLGAModule(pl.LightningModule):
         self.save_hyperparameters({
             "policy": _plain(policy), "stage": _plain(stage), "optimizer": _plain(optimizer), "ema": _plain(ema),
             "init_from": init_from, "init_strict": init_strict, "drop_experts": list(drop_experts or []),
-            "eval_ego_sources": eval_ego_sources, "report_dir": report_dir})
+            "eval_ego_sources": eval_ego_sources, "report_dir": report_dir, "eval_quantize": eval_quantize})
         self.policy = VLGAPolicy(policy, drop=drop_experts or ())
         self.stage = stage
         stage.apply(self.policy)
@@ -69,6 +71,7 @@ class VLGAModule(pl.LightningModule):
             if source not in EGO_SOURCES:
                 raise ValueError(f"model.eval_ego_sources: unknown '{source}' (choose from {', '.join(EGO_SOURCES)})")
         self.report_dir = report_dir
+        self.eval_quantize = check_mode(eval_quantize, "model.eval_quantize")
         self.loaded_ema: dict[str, torch.Tensor] | None = None
         self._evaluation = None
         self._predictions: list[dict[str, Any]] = []
@@ -165,6 +168,13 @@ class VLGAModule(pl.LightningModule):
     def plan(self, batch: dict[str, Any], ego_status_source: str = "gt") -> torch.Tensor:
         """(B, 6, 2) planned waypoints, metres, current LIDAR_TOP frame."""
         return self.policy.plan(batch, ego_status_source=ego_status_source)["trajectory"]
+
+    def on_test_start(self) -> None:
+        # After the checkpoint (float) is restored and the EMA callback swapped its weights in.
+        quantize_frozen(self.policy, self.eval_quantize)
+
+    def on_predict_start(self) -> None:
+        quantize_frozen(self.policy, self.eval_quantize)
 
     def on_test_epoch_start(self) -> None:
         from vlga.metrics.evaluation import EvaluationBuilder
