@@ -2,7 +2,7 @@
 planning speed, side by side in one process on the same weights, samples and flow-matching noise.
 
 Usage: python benchmarks/quantization.py --ckpt runs/joint_stage [--modes none,int8,int8_dynamic,fp8]
-           [--device cpu] [--repeats 5]
+           [--device cpu | cuda] [--repeats 5] [--batches N]
 The checkpoint is a trained run (`vlga fit --config configs/joint_stage.yaml`; its EMA weights, as `vlga
 test` uses). Every mode plans each val batch with the same noise (drawn from a generator seeded by the batch
 index) under both ego-status protocols; L2 (m) and collision (%) follow `vlga test`'s UniAD and ST-P3 code.
@@ -42,30 +42,33 @@ def evaluate(policy: VLGAPolicy, batches: list[dict]) -> dict:
     return builder.build().results("policy")
 
 
-def best_of(fn, repeats: int) -> float:
-    """The least CPU time of this process over ``repeats`` calls (s): on a shared machine, CPU time is what
-    the other jobs do not inflate (with one thread it equals the wall time of an unloaded core)."""
+def best_of(fn, repeats: int, device: torch.device) -> float:
+    """The least time of ``repeats`` calls (s). On the CPU the process's CPU time, which other jobs on a
+    shared machine do not inflate (with one thread, an unloaded core's wall time); on a GPU wall time."""
+    clock = time.perf_counter if device.type == "cuda" else time.process_time
     fn()  # warm-up (and int8_dynamic's one-time packing)
     times = []
     for _ in range(repeats):
-        t0 = time.process_time()
+        t0 = clock()
         fn()
-        times.append(time.process_time() - t0)
+        if device.type == "cuda":
+            torch.cuda.synchronize(device)
+        times.append(clock() - t0)
     return min(times)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--ckpt", default="runs/joint_stage", help="a .ckpt or a run directory (its newest last.ckpt)")
-    ap.add_argument("--modes", default="none,int8,int8_dynamic,fp8")
+    ap.add_argument("--modes", default=None, help="default: none,int8,int8_dynamic,fp8 (CPU), none,int8,fp8 (GPU)")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--batches", type=int, default=None, help="only the first N val batches (a quick check)")
     args = ap.parse_args()
-    modes = args.modes.split(",")
+    device = torch.device(args.device)
+    modes = (args.modes or ("none,int8,int8_dynamic,fp8" if device.type == "cpu" else "none,int8,fp8")).split(",")
     if modes[0] != "none" or any(m not in MODES for m in modes):
         raise SystemExit(f"--modes: start with none, then any of {', '.join(MODES[1:])}")
-    device = torch.device(args.device)
     base = load_policy(args.ckpt).eval().to(device)
     dm = NuScenesDataModule(batch_size=4)
     dm.processor = base.processor()
@@ -91,8 +94,8 @@ def main() -> None:
         layers = quantize_frozen(policy, mode)
         with torch.no_grad():
             rows[mode] = evaluate(policy, batches)
-            encode = best_of(lambda: policy.run(timing, others), args.repeats)
-            plan = best_of(lambda: policy.plan(timing), args.repeats)
+            encode = best_of(lambda: policy.run(timing, others), args.repeats, device)
+            plan = best_of(lambda: policy.plan(timing), args.repeats, device)
         speed[mode] = (encode, plan)
         print(f"{mode}: {len(layers)} layers quantized; encode {encode * 1e3:.0f} ms, plan {plan * 1e3:.0f} ms")
 

@@ -105,3 +105,25 @@ def test_a_float_export_into_a_quantized_model_and_the_reverse_fail_in_one_line(
         assert "\n" not in message and message.startswith(f"{path}: ")
         assert re.search(r"'mot\.experts\.(understanding|perception|geometry\.backbone)\.[\w.]*weight' "
                          f"is {found}, the model expects {expects}", message), message
+
+
+def test_vlga_test_quantizes_the_restored_float_weights_and_a_bad_mode_is_one_line(tmp_path):
+    from vlga.closed_loop.config import load_agent_config
+    from vlga.training.module import VLGAModule
+    from vlga.training.stage import Stage
+
+    stage = Stage({"action.flow": 1.0, "geometry.pointmap": 0.1}, ["geometry.*", "action.*"])
+    module = VLGAModule(load_policy_config(TINY), stage, eval_quantize="fp8")
+    q_proj = module.policy.experts["perception"].layers[0].self_attn.q_proj
+    float_weight = q_proj.weight.detach().clone()
+    module.on_test_start()  # Lightning calls it once the checkpoint is restored
+    quantized = module.policy.experts["perception"].layers[0].self_attn.q_proj
+    assert isinstance(quantized, QuantizedLinear) and quantized.mode == "fp8"
+    torch.testing.assert_close(quantized.dequantized(), float_weight, rtol=2 ** -4, atol=1e-6)
+    assert type(module.policy.experts["action"].layers[0].self_attn.q_proj) is nn.Linear
+    with pytest.raises(ConfigError, match="model.eval_quantize: 'int4' is not one of"):
+        VLGAModule(load_policy_config(TINY), stage, eval_quantize="int4")
+    agent = tmp_path / "agent.yaml"
+    agent.write_text("checkpoint: run.ckpt\nquantize: int4\n")
+    with pytest.raises(ConfigError, match=r"agent.yaml.quantize: 'int4' is not one of none, int8, int8_dynamic, fp8"):
+        load_agent_config(agent)
