@@ -30,7 +30,7 @@ def check_mode(mode: str, where: str = "quantize") -> str:
 
 
 def quantize_frozen(policy: VLGAPolicy, mode: str, parts: Sequence[str] = FROZEN_PARTS) -> list[str]:
-    """Replace every ``nn.Linear`` under ``parts`` by its ``mode`` quantized copy, in place (``none``: nothing).
+    """Replace every ``nn.Linear`` under ``parts`` by its ``mode`` quantized copy, in place (``none``: none).
     Returns the replaced layers' state-dict prefixes (relative to the policy). The planner is never
     quantized; naming it, or a part of it, is an error."""
     if check_mode(mode) == "none":

@@ -32,7 +32,7 @@ _MIN_SCALE = 1e-12
 
 
 def quantize_rows(x: Tensor, dtype: torch.dtype, qmax: float) -> tuple[Tensor, Tensor]:
-    """x (R, C) float -> (q (R, C) ``dtype``, scale (R, 1) float32) with ``q * scale ≈ x``, symmetric per row."""
+    """x (R, C) float -> (q (R, C) ``dtype``, scale (R, 1) float32), ``q * scale ≈ x``, symmetric per row."""
     x = x.float()
     scale = (x.abs().amax(dim=-1, keepdim=True) / qmax).clamp_min(_MIN_SCALE)
     scaled = x / scale
@@ -62,7 +62,7 @@ class QuantizedLinear(nn.Module):
     @torch.no_grad()
     def from_linear(linear: nn.Linear, mode: str) -> QuantizedLinear:
         """Quantize ``linear``'s weight per output channel. An ``nn.Linear`` subclass with its own forward
-        (e.g. a masked bias) is accepted when it is affine in its stored weight; its effective bias is taken."""
+        (e.g. a masked bias) is accepted when it is affine in its stored weight; its effective bias is kept."""
         weight = linear.weight.detach()
         bias = linear.bias.detach().float() if linear.bias is not None else None
         if type(linear) is not nn.Linear:
@@ -93,7 +93,8 @@ class QuantizedLinear(nn.Module):
         elif self.mode == "fp8" and self.fp8_matmul and fp8_matmul_available(flat.device):
             y = self._fp8_scaled_mm(flat)
         else:
-            y = F.linear(flat, self.dequantized(x.dtype), None if self.bias is None else self.bias.to(x.dtype))
+            bias = None if self.bias is None else self.bias.to(x.dtype)
+            y = F.linear(flat, self.dequantized(x.dtype), bias)
         return y.reshape(*lead, self.out_features)
 
     def _fp8_scaled_mm(self, x: Tensor) -> Tensor:
@@ -123,8 +124,8 @@ class QuantizedLinear(nn.Module):
         return self
 
     def extra_repr(self) -> str:
-        return f"in_features={self.in_features}, out_features={self.out_features}, bias={self.bias is not None}, " \
-               f"mode={self.mode}"
+        return (f"in_features={self.in_features}, out_features={self.out_features}, "
+                f"bias={self.bias is not None}, mode={self.mode}")
 
 
 def _pack_int8(weight: Tensor, scale: Tensor, bias: Tensor | None):
@@ -132,7 +133,8 @@ def _pack_int8(weight: Tensor, scale: Tensor, bias: Tensor | None):
     favour of torchao; it is the CPU int8 GEMM PyTorch itself ships)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        q = torch._make_per_channel_quantized_tensor(weight, scale.double(), torch.zeros_like(scale, dtype=torch.long), 0)
+        zero_points = torch.zeros_like(scale, dtype=torch.long)
+        q = torch._make_per_channel_quantized_tensor(weight, scale.double(), zero_points, 0)
     return torch.ops.quantized.linear_prepack(q, None if bias is None else bias.float())
 
 
@@ -144,7 +146,8 @@ def fp8_matmul_available(device: torch.device) -> bool:
     try:
         a = torch.ones(16, 16, device=device).to(torch.float8_e4m3fn)
         one = torch.ones(1, 1, device=device)
-        torch._scaled_mm(a, a.t(), scale_a=one.expand(16, 1).contiguous(), scale_b=one.expand(1, 16).contiguous(),
+        torch._scaled_mm(a, a.t(), scale_a=one.expand(16, 1).contiguous(),
+                         scale_b=one.expand(1, 16).contiguous(),
                          out_dtype=torch.bfloat16 if device.type == "cuda" else torch.float32)
         return True
     except (RuntimeError, NotImplementedError):
