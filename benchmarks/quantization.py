@@ -3,6 +3,7 @@ planning speed, side by side in one process on the same weights, samples and flo
 
 Usage: python benchmarks/quantization.py --ckpt runs/joint_stage [--modes none,int8,int8_dynamic,fp8]
            [--device cpu | cuda] [--repeats 5] [--batches N]
+       python benchmarks/quantization.py --model configs/model/small.yaml   # speed only, random weights
 The checkpoint is a trained run (`vlga fit --config configs/joint_stage.yaml`; its EMA weights, as `vlga
 test` uses). Every mode plans each val batch with the same noise (drawn from a generator seeded by the batch
 index) under both ego-status protocols; L2 (m) and collision (%) follow `vlga test`'s UniAD and ST-P3 code.
@@ -28,7 +29,7 @@ from vlga.data.datamodule import NuScenesDataModule
 from vlga.metrics.evaluation import EvaluationBuilder
 from vlga.metrics.planning import PROTOCOLS, SETTING_OF_SOURCE
 from vlga.nn.quantized import MODES, fp8_matmul_available
-from vlga.policy import VLGAPolicy
+from vlga.policy import VLGAPolicy, load_policy_config
 from vlga.quantization import quantize_frozen
 
 
@@ -64,18 +65,22 @@ def main() -> None:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--batches", type=int, default=None, help="only the first N val batches (a quick check)")
+    ap.add_argument("--model", default=None,
+                    help="speed only: a model YAML with random weights (e.g. configs/model/small.yaml) "
+                         "instead of --ckpt; accuracy is not measured")
     args = ap.parse_args()
     device = torch.device(args.device)
     modes = (args.modes or ("none,int8,int8_dynamic,fp8" if device.type == "cpu" else "none,int8,fp8")).split(",")
     if modes[0] != "none" or any(m not in MODES for m in modes):
         raise SystemExit(f"--modes: start with none, then any of {', '.join(MODES[1:])}")
-    base = load_policy(args.ckpt).eval().to(device)
+    torch.manual_seed(0)
+    base = (VLGAPolicy(load_policy_config(args.model)) if args.model else load_policy(args.ckpt)).eval().to(device)
     dm = NuScenesDataModule(batch_size=4)
     dm.processor = base.processor()
     dm.setup("validate")
     batches = []
     for i, batch in enumerate(dm.val_dataloader()):
-        if args.batches is not None and i >= args.batches:
+        if (args.batches is not None and i >= args.batches) or (args.model and i >= 1):
             break
         batch = dm.transfer_batch_to_device(dm.on_after_batch_transfer(batch, 0), device, 0)
         noise = torch.randn(batch["images"].shape[0], 6, 2, generator=torch.Generator().manual_seed(i))
@@ -93,26 +98,32 @@ def main() -> None:
         policy = copy.deepcopy(base)
         layers = quantize_frozen(policy, mode)
         with torch.no_grad():
-            rows[mode] = evaluate(policy, batches)
+            if not args.model:
+                rows[mode] = evaluate(policy, batches)
             encode = best_of(lambda: policy.run(timing, others), args.repeats, device)
             plan = best_of(lambda: policy.plan(timing), args.repeats, device)
         speed[mode] = (encode, plan)
         print(f"{mode}: {len(layers)} layers quantized; encode {encode * 1e3:.0f} ms, plan {plan * 1e3:.0f} ms")
 
+    if not rows:
+        print("\n| frozen experts | encode (ms) | plan (ms) |\n|---|---|---|")
+        for mode, (encode, plan) in speed.items():
+            print(f"| {mode} | {encode * 1e3:.0f} | {plan * 1e3:.0f} |")
     header = "| frozen experts | setting | UniAD L2 avg (m) | UniAD col avg (%) | ST-P3 L2 avg (m) | " \
              "ST-P3 col avg (%) | encode (ms) | plan (ms) |"
-    print("\n" + header)
-    print("|" + "---|" * (header.count("|") - 1))
+    if rows:
+        print("\n" + header)
+        print("|" + "---|" * (header.count("|") - 1))
     for mode, results in rows.items():
         for setting, per in results.items():
             cells = [f"{per[p]['L2_avg']:.4f} | {100 * per[p]['col_avg']:.2f}" for p in ("uniad", "stp3")]
             print(f"| {mode} | {setting} | {' | '.join(cells)} | {speed[mode][0] * 1e3:.0f} | "
                   f"{speed[mode][1] * 1e3:.0f} |")
 
-    ref = rows["none"]
+    ref = rows.get("none")
     result = []
     for mode in modes[1:]:
-        for source, setting in SETTING_OF_SOURCE.items():
+        for source, setting in SETTING_OF_SOURCE.items() if ref else ():
             tag = "ego" if source == "gt" else "noego"
             for protocol in PROTOCOLS:
                 got, base_m = rows[mode][setting][protocol], ref[setting][protocol]
