@@ -41,7 +41,10 @@ def linears(module: nn.Module) -> dict[str, nn.Module]:
 
 def test_only_the_frozen_experts_are_quantized():
     float_policy, policy = tiny_policy(), tiny_policy()
+    rng = torch.get_rng_state()
     replaced = quantize_frozen(policy, "int8")
+    # the global generator (evaluation's flow-matching noise) is untouched, so quantized runs stay paired
+    assert torch.equal(torch.get_rng_state(), rng)
     experts = policy.experts
     for part in (experts["understanding"], experts["perception"], experts["geometry"].backbone):
         kinds = {type(m) for m in linears(part).values()}

@@ -68,7 +68,9 @@ class QuantizedLinear(nn.Module):
         if type(linear) is not nn.Linear:
             zero = weight.new_zeros(1, linear.in_features)
             effective = linear(zero)[0].float()
-            probe = torch.randn(2, linear.in_features, dtype=weight.dtype, device=weight.device)
+            # Its own generator: quantizing must not shift the global stream evaluation noise is drawn from.
+            generator = torch.Generator(weight.device).manual_seed(0)
+            probe = torch.randn(2, linear.in_features, generator=generator, device=weight.device).to(weight.dtype)
             if not torch.allclose(linear(probe).float(), F.linear(probe, weight).float() + effective,
                                   rtol=1e-4, atol=1e-4):
                 raise ValueError(f"quantize: {type(linear).__name__} is not affine in its weight; "
