@@ -113,6 +113,7 @@ class QuantizedLinear(nn.Module):
                              "use int8 or fp8 there")
         if self._packed is None or self._packed[0] is not self.weight:
             self._packed = (self.weight, _pack_int8(self.weight, self.weight_scale, self.bias))
+        # reduce_range: 7-bit activations, since without VNNI the engine's 8-bit products overflow (measured)
         return torch.ops.quantized.linear_dynamic(x.float().contiguous(), self._packed[1], True).to(x.dtype)
 
     def _apply(self, fn, recurse=True):
