@@ -20,6 +20,7 @@ from vlga.metrics.baselines import constant_velocity_baseline
 from vlga.metrics.planning import SETTING_OF_SOURCE
 from vlga.metrics.sampler_noise import keyed_noise
 from vlga.policy import PolicyConfig, VLGAPolicy
+from vlga.quantization import check_mode, quantize_frozen
 from vlga.sharding import shard_policy
 from vlga.training.callbacks import EMA
 from vlga.training.checkpointing import counted_steps
@@ -48,12 +49,14 @@ class VLGAModule(pl.LightningModule):
     ego-status protocols of ``vlga test``; eval_draws: plans per sample in ``vlga test`` (reported: their mean and
     the std over draws; 1, as UniDriveVLA samples); eval_seed: the key of the planner's initial noise in
     ``vlga test`` and ``vlga predict`` (:mod:`vlga.metrics.sampler_noise`: a sample's noise is the same under
-    both protocols and for every checkpoint)."""
+    both protocols and for every checkpoint); eval_quantize: ``vlga test`` / ``predict`` run the frozen experts
+    quantized (none | int8 | int8_dynamic | fp8; :mod:`vlga.quantization`), from the checkpoint's float weights."""
 
     def __init__(self, policy: PolicyConfig, stage: Stage, optimizer: OptimizerConfig | None = None,
                  ema: EMAConfig | None = None, init_from: str | None = None, init_strict: bool = True,
                  drop_experts: list[str] | None = None, eval_ego_sources: list[str] | None = None,
-                 report_dir: str | None = None, eval_draws: int = 1, eval_seed: int = 0):
+                 report_dir: str | None = None, eval_draws: int = 1, eval_seed: int = 0,
+                 eval_quantize: str = "none"):
         super().__init__()
         optimizer = optimizer or OptimizerConfig()
         ema = ema or EMAConfig()
@@ -63,7 +66,7 @@ class VLGAModule(pl.LightningModule):
             "policy": _plain(policy), "stage": _plain(stage), "optimizer": _plain(optimizer), "ema": _plain(ema),
             "init_from": init_from, "init_strict": init_strict, "drop_experts": list(drop_experts or []),
             "eval_ego_sources": eval_ego_sources, "report_dir": report_dir, "eval_draws": eval_draws,
-            "eval_seed": eval_seed})
+            "eval_seed": eval_seed, "eval_quantize": eval_quantize})
         self.policy = VLGAPolicy(policy, drop=drop_experts or ())
         self.stage = stage
         stage.apply(self.policy)
@@ -77,6 +80,7 @@ class VLGAModule(pl.LightningModule):
             raise ValueError(f"model.eval_draws: must be at least 1, got {eval_draws}")
         self.eval_draws, self.eval_seed = eval_draws, eval_seed
         self.report_dir = report_dir
+        self.eval_quantize = check_mode(eval_quantize, "model.eval_quantize")
         self.loaded_ema: dict[str, torch.Tensor] | None = None
         self._evaluation = None
         self._predictions: list[dict[str, Any]] = []
@@ -170,6 +174,13 @@ class VLGAModule(pl.LightningModule):
         (eval_seed, sample token, draw)."""
         noise = keyed_noise(self.eval_seed, batch["sample_token"], draw).to(self.device)
         return self.policy.plan({**batch, "action_noise": noise}, ego_status_source=ego_status_source)["trajectory"]
+
+    def on_test_start(self) -> None:
+        # After the checkpoint (float) is restored and the EMA callback swapped its weights in.
+        quantize_frozen(self.policy, self.eval_quantize)
+
+    def on_predict_start(self) -> None:
+        quantize_frozen(self.policy, self.eval_quantize)
 
     def on_test_epoch_start(self) -> None:
         from vlga.metrics.evaluation import EvaluationBuilder
