@@ -74,6 +74,25 @@ def test_unknown_loss_key_is_named(policy, demo_batch):
         policy.losses(demo_batch, {"geometry.pointmp": 1.0})
 
 
+def test_an_active_loss_without_its_labels_is_named(policy, demo_batch):
+    # The demo set carries no map polylines: an active map loss is not produced, and is not left out silently.
+    assert "gt_map_pts" not in demo_batch
+    with pytest.raises(ValueError, match=r"active loss 'perception.map' \(weight 1\) was not produced") as err:
+        policy.losses(demo_batch, {"perception.map": 1.0, "action.flow": 1.0})
+    assert "\n" not in str(err.value)
+    _, parts = policy.losses(demo_batch, {"perception.map": 0.0, "action.flow": 1.0})  # off: not needed
+    assert set(parts) == {"action.flow"}
+
+
+def test_an_active_loss_of_a_head_the_config_leaves_out_is_named(demo_batch):
+    cfg = load_policy_config(TINY)
+    cfg.experts["perception"].config["occupancy_head"] = False
+    policy = VLGAPolicy(cfg)
+    with pytest.raises(ValueError, match="active loss 'perception.occupancy' .*expert 'perception' gave: "
+                                         "detection, ego_status"):
+        policy.losses(demo_batch, {"perception.occupancy": 1.0, "perception.detection": 1.0})
+
+
 def test_drop_experts_removes_the_stream_everywhere():
     cfg = load_policy_config(TINY)
     p = VLGAPolicy(cfg, drop=["geometry"])

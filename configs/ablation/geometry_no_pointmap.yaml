@@ -5,6 +5,10 @@ model:
   stage:
     loss_weights: {action.flow: 1.0, geometry.pointmap: 0.0}
     trainable: ["geometry.*", "action.*"]
+    # G trains only through the keys and values A attends to: its read-out side (the last layer past attention,
+    # the final norm, the pointmap decoder) gets no gradient without L_pmap and stays frozen (DDP needs a
+    # gradient for every trainable parameter).
+    frozen_readouts: [geometry]
   init_from: null
 trainer:
   logger:

@@ -160,8 +160,12 @@ class VLGAPolicy(nn.Module):
         return self.losses(batch, weights)
 
     def losses(self, batch: Mapping[str, Any], weights: Mapping[str, float]) -> tuple[Tensor, dict[str, Tensor]]:
-        """Weighted sum of the active ``<expert>.<loss>`` terms; experts no active loss needs do not run."""
+        """Weighted sum of the active ``<expert>.<loss>`` terms; experts no active loss needs do not run. An
+        active loss its expert did not produce (labels absent from the batch, a head its config leaves out,
+        e.g. ``perception.occupancy`` with ``occupancy_head: false``) is an error naming it, never dropped."""
         active = {k: w for k, w in weights.items() if w}
+        if not active:
+            raise ConfigError("loss_weights: no loss has a non-zero weight")
         needed = set()
         for key in active:
             name, _, loss = key.partition(".")
@@ -175,9 +179,14 @@ class VLGAPolicy(nn.Module):
             terms = self.experts[name].loss(result.outputs[name], result.streams[name], batch)
             for loss, value in terms.items():
                 parts[f"{name}.{loss}"] = value
-        total = sum(active[k] * parts[k] for k in active if k in parts)
-        if not isinstance(total, Tensor):
-            raise ValueError(f"none of the active losses {sorted(active)} was produced for this batch")
+        for key, weight in active.items():
+            if key not in parts:
+                name = key.partition(".")[0]
+                produced = [k.partition(".")[2] for k in parts if k.startswith(f"{name}.")]
+                raise ConfigError(f"loss_weights: active loss '{key}' (weight {weight:g}) was not produced for this "
+                                  f"batch (expert '{name}' gave: {', '.join(produced) or 'nothing'}); its labels "
+                                  "or its head are missing: supply them or set its weight to 0")
+        total = sum(active[k] * parts[k] for k in active)
         return total, parts
 
     # --- planning ---------------------------------------------------------------------------------------

@@ -126,3 +126,61 @@ def test_cli_refuses_an_inconsistent_stage_before_training(workdir, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "no active loss reaches" in err[0]
     assert not list(workdir.glob("runs/*/version_*/checkpoints"))
+
+
+@pytest.fixture(scope="module")
+def demo_batch(tiny_policy):
+    from vlga.data.datamodule import NuScenesDataModule
+
+    dm = NuScenesDataModule(batch_size=1)
+    dm.processor = tiny_policy.processor()
+    dm.prepare_data()
+    dm.setup("fit")
+    return dm.on_after_batch_transfer(next(iter(dm.train_dataloader())), 0)
+
+
+def backward(policy, stage, batch) -> None:
+    policy.zero_grad(set_to_none=True)
+    stage.apply(policy)
+    policy.train()
+    policy(batch, stage.active)[0].backward()
+
+
+def test_a_trainable_parameter_no_active_loss_reaches_is_named_after_the_first_backward(tiny_policy, demo_batch):
+    """Tab. 5's G without L_pmap: A reads G's keys and values, never its read-out, so G's last layer past
+    attention, its final norm and its pointmap decoder get no gradient (DDP stops on them)."""
+    stage = Stage({"action.flow": 1.0, "geometry.pointmap": 0.0}, ["geometry.*", "action.*"])
+    backward(tiny_policy, stage, demo_batch)
+    with pytest.raises(ValueError, match=r"model.stage: 36 trainable parameters got no gradient from the active "
+                                         r"losses \(action.flow\) on the first batch: "
+                                         r"'geometry.layers.1.self_attn.o_proj.weight'") as err:
+        stage.check_reached(tiny_policy)
+    assert "\n" not in str(err.value)
+    # The independent count: every parameter of those parts.
+    geometry = tiny_policy.experts["geometry"]
+    parts = [geometry.layers[1].self_attn.o_proj, geometry.layers[1].post_attention_layernorm,
+             geometry.layers[1].mlp, geometry.norm, geometry.pointmap_decoder]
+    assert sum(len(list(p.parameters())) for p in parts) == 36
+
+
+def test_frozen_readouts_freeze_exactly_what_only_the_read_out_reaches(tiny_policy, demo_batch):
+    stage = Stage({"action.flow": 1.0, "geometry.pointmap": 0.0}, ["geometry.*", "action.*"],
+                  frozen_readouts=["geometry"])
+    backward(tiny_policy, stage, demo_batch)
+    stage.check_reached(tiny_policy)  # every trainable parameter got a gradient
+    params = dict(tiny_policy.experts.named_parameters())
+    assert not params["geometry.layers.1.mlp.up_proj.weight"].requires_grad
+    assert not params["geometry.norm.weight"].requires_grad
+    assert params["geometry.layers.1.self_attn.k_proj.weight"].requires_grad  # A reads the last layer's K/V
+    assert params["geometry.layers.0.mlp.up_proj.weight"].requires_grad
+    assert params["geometry.layers.0.mlp.up_proj.weight"].grad.abs().sum() > 0
+
+
+@pytest.mark.parametrize("readouts, message", [
+    (["geometery"], r"model.stage.frozen_readouts: unknown expert 'geometery'"),
+    (["geometry"], r"model.stage.frozen_readouts: 'geometry' has an active loss of its own \('geometry.pointmap'\)"),
+])
+def test_a_bad_frozen_readouts_entry_is_refused_in_one_line(tiny_policy, readouts, message):
+    with pytest.raises(ValueError, match=message):
+        Stage({"action.flow": 1.0, "geometry.pointmap": 0.1}, ["geometry.*", "action.*"],
+              frozen_readouts=readouts).apply(tiny_policy)

@@ -132,5 +132,15 @@ class Expert(nn.Module, ABC):
         """The rotary embedding this expert's pretrained weights expect; None lets the MoT choose."""
         return None
 
+    @property
+    def readout_parts(self) -> tuple[str, ...]:
+        """Submodules only this expert's own read-out reaches: past the last layer's joint attention (its output
+        projection, norm and MLP), the final norm, and the training-only parts (nothing else may read what
+        inference drops). Later experts read this expert's keys and values, so an expert trained only through
+        them (no active loss of its own) gets no gradient here: a stage's ``frozen_readouts``."""
+        last = f"layers.{self.config.num_layers - 1}"
+        return (f"{last}.self_attn.o_proj", f"{last}.post_attention_layernorm", f"{last}.mlp", "norm",
+                *self.training_only_parts)
+
     def is_frozen(self) -> bool:
         return not any(p.requires_grad for p in self.parameters())

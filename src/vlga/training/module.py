@@ -22,6 +22,7 @@ from vlga.policy import PolicyConfig, VLGAPolicy
 from vlga.sharding import shard_policy
 from vlga.training.callbacks import EMA
 from vlga.training.checkpointing import counted_steps
+from vlga.training.seeding import micro_batch_seed
 from vlga.training.optim import OptimizerConfig, build_optimizer
 from vlga.training.stage import Stage
 from vlga.weights import TensorInfo
@@ -74,6 +75,7 @@ class VLGAModule(pl.LightningModule):
         self._predictions: list[dict[str, Any]] = []
         self.init_from, self.init_strict = init_from, init_strict
         self._base_seed = torch.initial_seed()
+        self._gradients_checked = False
 
     def configure_model(self) -> None:
         """Under a sharded strategy (ModelParallelStrategy: it sets the device mesh) the FSDP2 plan of
@@ -108,14 +110,18 @@ class VLGAModule(pl.LightningModule):
     # --- training -----------------------------------------------------------------------------------
     def on_fit_start(self) -> None:
         self._base_seed = torch.initial_seed()  # what seed_everything set, before any step reseeds
+        self._gradients_checked = False
         # Lightning keeps the modes modules have (and restores them around validation): set the stage's here,
         # frozen experts in eval mode (VLGAPolicy.train).
         self.policy.train()
 
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> torch.Tensor:
-        # A step's randomness (flow-matching noise and times) is a function of (seed, step) alone, so a run
-        # resumed from any step-level checkpoint draws what the uninterrupted run drew.
-        torch.manual_seed(self._base_seed + self.global_step)
+        # A micro-batch's randomness (flow-matching noise and times, dropout) is a function of (seed, rank,
+        # step, micro-batch): no two ranks or accumulated micro-batches of an update share it, and a run resumed
+        # from a step-level checkpoint draws what the uninterrupted run drew. batch_idx counts the epoch's
+        # batches as Lightning's accumulation does (an update ends where (batch_idx + 1) % k == 0).
+        micro_batch = batch_idx % self.trainer.accumulate_grad_batches
+        torch.manual_seed(micro_batch_seed(self._base_seed, self.global_rank, self.global_step, micro_batch))
         total, parts = self.policy(batch, self.stage.active)
         _check_finite(total, parts, self.global_step)
         bs = batch["images"].shape[0]
@@ -123,6 +129,13 @@ class VLGAModule(pl.LightningModule):
         for k, v in parts.items():
             self.log(f"train/{k}", v, batch_size=bs)
         return total
+
+    def on_after_backward(self) -> None:
+        # The fit's first backward shows what the stage's losses reach on real data, before any update and
+        # before DDP's next step would stop on a parameter that got no gradient.
+        if not self._gradients_checked:
+            self._gradients_checked = True
+            self.stage.check_reached(self.policy)
 
     def validation_step(self, batch: dict[str, Any], batch_idx: int) -> None:
         total, parts = self.policy(batch, self.stage.active)
