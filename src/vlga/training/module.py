@@ -22,8 +22,8 @@ from vlga.policy import PolicyConfig, VLGAPolicy
 from vlga.sharding import shard_policy
 from vlga.training.callbacks import EMA
 from vlga.training.checkpointing import counted_steps
-from vlga.training.seeding import micro_batch_seed
 from vlga.training.optim import OptimizerConfig, build_optimizer
+from vlga.training.seeding import micro_batch_seed
 from vlga.training.stage import Stage
 from vlga.weights import TensorInfo
 
