@@ -22,7 +22,7 @@ import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
-from vlga.experts.unidrivevla_action import UniDriveVLAActionExpert
+from vlga.experts.unidrivevla_action import ActionExpert
 
 CONFIGS = Path(__file__).parents[2] / "configs"
 WORLD, STEPS = 2, 2
@@ -47,7 +47,7 @@ def stage_runs() -> list[tuple[str, list[str]]]:
 def record_draws(draws: dict[str, list], current: list[str]) -> None:
     """Each training embed of A appends the flow time and noise it drew to ``draws[current[0]]`` (in call
     order: step, then micro-batch)."""
-    embed = UniDriveVLAActionExpert.embed
+    embed = ActionExpert.embed
 
     def recording(self, batch, upstream):
         stream = embed(self, batch, upstream)
@@ -56,7 +56,7 @@ def record_draws(draws: dict[str, list], current: list[str]) -> None:
                                                 stream.extras["noise"].flatten()]).tolist())
         return stream
 
-    UniDriveVLAActionExpert.embed = recording  # in this spawned rank only
+    ActionExpert.embed = recording  # in this spawned rank only
 
 
 def rank_main(rank: int, work: str) -> None:
