@@ -12,6 +12,7 @@ from collections.abc import Callable, Mapping, Sequence
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
+import time
 from typing import Any
 
 import torch
@@ -19,8 +20,8 @@ from torch import Tensor, nn
 
 from vlga.config import ConfigError, from_dict, read_yaml
 from vlga.experts import registry
-from vlga.experts.base import Expert, Stream
-from vlga.mot.assembler import KVPrefix, MoT, MoTConfig
+from vlga.experts.base import Expert, StepFn, Stream
+from vlga.mot.assembler import CallPlan, KVPrefix, MoT, MoTConfig
 
 #: Where a policy's state dict keeps the experts (the MoT holds them); EMA and exports name keys below it.
 EXPERTS_PREFIX = "mot.experts."
@@ -102,6 +103,7 @@ class VLGAPolicy(nn.Module):
         if config.planner and config.planner not in built:
             raise ConfigError(f"{where}.planner: '{config.planner}' is not among the configured experts "
                               f"({', '.join(built)})")
+        self._compiled_step: Callable[..., Mapping[str, Tensor]] | None = None  # compile_planning's
 
     @property
     def experts(self) -> Mapping[str, Expert]:
@@ -187,37 +189,107 @@ class VLGAPolicy(nn.Module):
         return prefix, result
 
     @torch.no_grad()
-    def plan(self, batch: Mapping[str, Any], cached: bool = True,
-             ego_status_source: str | None = None) -> dict[str, Tensor]:
+    def plan(self, batch: Mapping[str, Any], cached: bool = True, ego_status_source: str | None = None,
+             compile: bool = False, times: dict[str, float] | None = None) -> dict[str, Tensor]:
         """Run the planner's ``generate``. With ``cached`` every other expert runs once into an immutable K/V
         prefix and each sampling step runs the planner alone over it; without, each step recomputes them.
-        ``ego_status_source`` ("gt" | "predicted") switches the planner's conditioning for this call only."""
+        A cached plan whose planner splits its embed (:meth:`Expert.condition`) also builds the steps' mask,
+        positions and conditioning once; each step then only embeds the actions and runs the planner's layers.
+        ``ego_status_source`` ("gt" | "predicted") switches the planner's conditioning for this call only.
+        ``compile``: the steps run :meth:`compile_planning`'s compiled step (built with its defaults on first
+        use; the cached, split path only). ``times``: seconds are added to its ``encode`` (the prefix and the
+        planner's conditioning), ``mask`` (the steps' mask and positions) and ``steps`` (the sampling loop less
+        ``mask``) entries, the device synchronised at each boundary; leave it None when not measuring."""
         planner = self.experts[self.config.planner]
         if ego_status_source is None:
-            return self._plan(batch, cached)
+            return self._plan(batch, cached, compile, times)
         previous = planner.ego_status_source
         planner.ego_status_source = ego_status_source
         try:
-            return self._plan(batch, cached)
+            return self._plan(batch, cached, compile, times)
         finally:
             planner.ego_status_source = previous
 
-    def _plan(self, batch: Mapping[str, Any], cached: bool) -> dict[str, Tensor]:
+    def compile_planning(self, backend: str = "inductor", mode: str | None = "reduce-overhead") -> None:
+        """Compile the split sampling step once for ``plan(compile=True)``, reused across plans (a new batch
+        size or device recompiles): ``torch.compile(fullgraph=True, dynamic=False)``; ``mode`` (inductor only;
+        reduce-overhead captures CUDA graphs on a GPU)."""
+        options = {"mode": mode} if backend == "inductor" else {}
+        self._compiled_step = torch.compile(self._sample_step, fullgraph=True, dynamic=False, backend=backend,
+                                            **options)
+
+    def _plan(self, batch: Mapping[str, Any], cached: bool, compile: bool,
+              times: dict[str, float] | None) -> dict[str, Tensor]:
         name = self.config.planner
         planner = self.experts[name]
+        clock = _Clock(times, next(planner.parameters()).device)
         others = [n for n in self.mot.closure({name}) if n != name]
         prefix, result = self._encode(others, batch)
-
-        def step(overrides: Mapping[str, Any]) -> Mapping[str, Tensor]:
-            merged = {**batch, **overrides}
-            pre, res = (prefix, result) if cached else self._encode(others, merged)
-            stream = planner.embed(merged, res.upstream())
-            return planner.read(self.mot({name: stream}, prefix=pre).hidden[name], stream, merged)
+        conditioning = planner.condition(batch, result.upstream()) if cached else None
+        clock.lap("encode")
+        if conditioning is not None:
+            if compile and self._compiled_step is None:
+                self.compile_planning()
+            step = self._split_step(conditioning, prefix, batch, self._compiled_step if compile else
+                                    self._sample_step, clock)
+        elif compile:
+            raise ValueError(f"plan(compile=True) needs cached=True and a planner that splits its embed "
+                             f"('{name}' is {type(planner).__name__}; see Expert.condition)")
+        else:
+            def step(overrides: Mapping[str, Any]) -> Mapping[str, Tensor]:
+                merged = {**batch, **overrides}
+                pre, res = (prefix, result) if cached else self._encode(others, merged)
+                stream = planner.embed(merged, res.upstream())
+                return planner.read(self.mot({name: stream}, prefix=pre).hidden[name], stream, merged)
 
         generated = planner.generate(step, batch, result.upstream())
         if generated is None:
             raise ValueError(f"planner '{name}' does not implement generate()")
+        clock.lap("steps")
         return {**{f"{n}.{k}": v for n, o in result.outputs.items() for k, v in o.items()}, **generated}
+
+    def _split_step(self, conditioning: Mapping[str, Tensor], prefix: KVPrefix | None, batch: Mapping[str, Any],
+                    run: Callable[..., Mapping[str, Tensor]], clock: _Clock) -> StepFn:
+        """The sampling step over a split embed: the MoT's call plan comes from the first step's stream (every
+        step shares its metadata) and serves them all; ``run`` is :meth:`_sample_step`, eager or compiled."""
+        calls: list[CallPlan] = []
+
+        def step(overrides: Mapping[str, Any]) -> Mapping[str, Tensor]:
+            merged = {**batch, **overrides}
+            if not calls:
+                clock.lap("steps")
+                name = self.config.planner
+                calls.append(self.mot.prepare({name: self.experts[name].embed_step(conditioning, merged)}, prefix))
+                clock.lap("mask")
+            return run(conditioning, calls[0], prefix, merged)
+
+        return step
+
+    def _sample_step(self, conditioning: Mapping[str, Tensor], call: CallPlan, prefix: KVPrefix | None,
+                     batch: Mapping[str, Any]) -> Mapping[str, Tensor]:
+        """One sampling step, tensors in and out: embed the actions, run the planner over the prefix, read."""
+        name = self.config.planner
+        planner = self.experts[name]
+        stream = planner.embed_step(conditioning, batch)
+        return planner.read(self.mot({name: stream}, prefix=prefix, plan=call).hidden[name], stream, batch)
+
+
+class _Clock:
+    """Adds the seconds since the last lap to ``times[key]``, the device synchronised first (GPU work lands in
+    the part that queued it); free when ``times`` is None."""
+
+    def __init__(self, times: dict[str, float] | None, device: torch.device):
+        self.times, self.device = times, device
+        self.last = time.perf_counter() if times is not None else 0.0
+
+    def lap(self, key: str) -> None:
+        if self.times is None:
+            return
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+        now = time.perf_counter()
+        self.times[key] = self.times.get(key, 0.0) + now - self.last
+        self.last = now
 
 
 def without_weights(config: PolicyConfig) -> PolicyConfig:

@@ -97,10 +97,25 @@ class Expert(nn.Module, ABC):
         """Hook after MoT layer ``index`` (e.g. DeepStack injection); identity by default."""
         return hidden
 
+    def condition(self, batch: Mapping[str, Any], upstream: Mapping[str, Mapping[str, Tensor]],
+                  ) -> dict[str, Tensor] | None:
+        """The per-plan part of an inference :meth:`embed`: what no sampling step changes (e.g. status and
+        history tokens), computed once per plan, for :meth:`embed_step`. None (the default): every step
+        re-embeds with :meth:`embed`."""
+        return None
+
+    def embed_step(self, conditioning: Mapping[str, Tensor], batch: Mapping[str, Any]) -> Stream:
+        """The per-step rest of :meth:`embed`: equals ``embed(batch, upstream)`` for the ``upstream``
+        ``conditioning`` came from, ``batch`` carrying the step's overrides. Every step's Stream has the same
+        metadata (valid, segment, position ids, length), so the MoT builds its mask and positions once per plan;
+        the step reads tensors only (no host sync), so it compiles as one graph."""
+        raise NotImplementedError(f"{type(self).__name__} returns a conditioning but implements no embed_step")
+
     def generate(self, step: StepFn, batch: Mapping[str, Any], upstream: Mapping[str, Mapping[str, Tensor]],
                  ) -> dict[str, Tensor] | None:
         """Iterative inference (e.g. flow-matching sampling). ``step(overrides)`` re-embeds this expert with
-        ``batch | overrides`` and runs it alone over the cached prefix, returning :meth:`read`'s outputs.
+        ``batch | overrides`` (:meth:`embed_step` where :meth:`condition` splits the embed) and runs it alone
+        over the cached prefix, returning :meth:`read`'s outputs.
         Experts that decode in one pass return None."""
         return None
 

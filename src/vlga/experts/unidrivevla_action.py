@@ -125,16 +125,36 @@ class UniDriveVLAActionExpert(Expert):
             actions = self.normalise(waypoints_to_deltas(batch["ego_fut_traj"].float()))
             noise, t, x_t = training_point(actions, c.time_beta_alpha, c.time_beta_beta, c.t_min)
             extras = {"noise": noise, "actions": actions, "x_t": x_t, "t": t}
-        history = None
-        if c.history_token:
-            require(batch, ("ego_past_traj",), "the history token")
-            history = batch["ego_past_traj"].float().flatten(1)
-        tokens = self.tokens(x_t.float(), t.float(), self.status(batch, upstream), history)
-        b, n = tokens.shape[:2]
-        segment = torch.ones(b, n, dtype=torch.long, device=tokens.device)
-        segment[:, 0] = 0 if c.history_token else 1
-        valid = torch.ones(b, n, dtype=torch.bool, device=tokens.device)
+        tokens = self.tokens(x_t.float(), t.float(), self.status(batch, upstream), self._history(batch))
+        valid, segment = self._stream_meta(tokens.shape[0], tokens.device)
         return Stream(tokens, valid, segment=segment, extras=extras)
+
+    def condition(self, batch: Mapping[str, Any], upstream: Mapping[str, Mapping[str, Tensor]],
+                  ) -> dict[str, Tensor]:
+        """The status and history tokens, the time embedding's frequencies and the stream's metadata."""
+        tokens = self.tokens.condition_tokens(self.status(batch, upstream), self._history(batch))
+        valid, segment = self._stream_meta(tokens.shape[0], tokens.device)
+        return {"tokens": tokens, "frequencies": self.tokens.time_frequencies(tokens.device), "valid": valid,
+                "segment": segment}
+
+    def embed_step(self, conditioning: Mapping[str, Tensor], batch: Mapping[str, Any]) -> Stream:
+        """The action tokens of batch's action_x_t / action_t after the conditioning tokens."""
+        actions = self.tokens.action_tokens(batch[X_T].float(), batch[T].float(), conditioning["frequencies"])
+        tokens = torch.cat([conditioning["tokens"], actions], dim=1)
+        return Stream(tokens, conditioning["valid"], segment=conditioning["segment"])
+
+    def _history(self, batch: Mapping[str, Any]) -> Tensor | None:
+        if not self.config.history_token:
+            return None
+        require(batch, ("ego_past_traj",), "the history token")
+        return batch["ego_past_traj"].float().flatten(1)
+
+    def _stream_meta(self, batch_size: int, device: torch.device) -> tuple[Tensor, Tensor]:
+        """valid, segment (B, S_cond + S): no padding; the history token in segment 0, the rest in 1."""
+        n = self.tokens.num_condition_tokens + self.config.num_future_steps
+        segment = torch.ones(batch_size, n, dtype=torch.long, device=device)
+        segment[:, 0] = 0 if self.config.history_token else 1
+        return torch.ones(batch_size, n, dtype=torch.bool, device=device), segment
 
     def read(self, hidden: Tensor, stream: Stream, batch: Mapping[str, Any]) -> dict[str, Tensor]:
         """hidden (B, S_cond + S, D) -> velocity (B, S, 2): dx_t/dt in normalised delta units."""

@@ -6,7 +6,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from vlga.nn.time_embedding import sinusoidal_time_embedding
+from vlga.nn.time_embedding import embed_time, time_frequencies
 
 
 class NormedMLP(nn.Module):
@@ -42,13 +42,26 @@ class ActionTokens(nn.Module):
     def num_condition_tokens(self) -> int:
         return 1 + (self.hist_traj_encoder is not None)
 
-    def forward(self, x_t: Tensor, t: Tensor, status: Tensor, history: Tensor | None) -> Tensor:
-        """x_t (B, S, 2), t (B,), status (B, status_in), history (B, history_in) or None -> (B, S_cond + S, D)."""
-        action = self.action_in_proj(x_t)
-        time = sinusoidal_time_embedding(t, action.shape[-1], self.min_period, self.max_period).to(action.dtype)
-        fused = torch.cat([action, time[:, None].expand_as(action)], dim=-1)
-        tokens = [self.status_mlp(status)[:, None],
-                  self.action_time_mlp_out(F.silu(self.action_time_mlp_in(fused)))]
+    def condition_tokens(self, status: Tensor, history: Tensor | None) -> Tensor:
+        """status (B, status_in), history (B, history_in) or None -> the (B, S_cond, D) [history], status tokens,
+        which no sampling step changes."""
+        tokens = [self.status_mlp(status)[:, None]]
         if self.hist_traj_encoder is not None:
             tokens.insert(0, self.hist_traj_encoder(history)[:, None])
         return torch.cat(tokens, dim=1)
+
+    def time_frequencies(self, device: torch.device) -> Tensor:
+        """(D/2,) float64 frequencies of the time embedding, for :meth:`action_tokens`."""
+        return time_frequencies(self.action_in_proj.out_features, self.min_period, self.max_period, device)
+
+    def action_tokens(self, x_t: Tensor, t: Tensor, frequencies: Tensor) -> Tensor:
+        """x_t (B, S, 2), t (B,), frequencies from :meth:`time_frequencies` -> (B, S, D)."""
+        action = self.action_in_proj(x_t)
+        time = embed_time(t, frequencies).to(action.dtype)
+        fused = torch.cat([action, time[:, None].expand_as(action)], dim=-1)
+        return self.action_time_mlp_out(F.silu(self.action_time_mlp_in(fused)))
+
+    def forward(self, x_t: Tensor, t: Tensor, status: Tensor, history: Tensor | None) -> Tensor:
+        """x_t (B, S, 2), t (B,), status (B, status_in), history (B, history_in) or None -> (B, S_cond + S, D)."""
+        return torch.cat([self.condition_tokens(status, history),
+                          self.action_tokens(x_t, t, self.time_frequencies(x_t.device))], dim=1)

@@ -56,6 +56,25 @@ class KVPrefix:
         return self.meta.length
 
 
+@dataclass(frozen=True)
+class CallPlan:
+    """What one MoT call needs besides the tokens (:meth:`MoT.prepare`), shared by every layer.
+
+    names / lengths: the streams run, in MoT order, and their token counts; attention: the mask over the
+    prefix's and these tokens' keys; cos / sin: per stream (B, N, head_dim) RoPE tables; k_meta: the keys'
+    mask metadata; next_position (B,): the first 1-D id after these streams; prefix_experts: the prefix's.
+    """
+
+    names: tuple[str, ...]
+    lengths: tuple[int, ...]
+    attention: AttentionPlan
+    cos: tuple[Tensor, ...]
+    sin: tuple[Tensor, ...]
+    k_meta: TokenMeta
+    next_position: Tensor
+    prefix_experts: tuple[str, ...]
+
+
 @dataclass
 class MoTOutput:
     hidden: dict[str, Tensor]  # per expert (B, N, D) after its final norm
@@ -129,9 +148,10 @@ class MoT(nn.Module):
         return [n for n in self.names if n in out]
 
     # --- running --------------------------------------------------------------------------------------
-    def forward(self, streams: Mapping[str, Stream], prefix: KVPrefix | None = None,
-                keep_kv: bool = False) -> MoTOutput:
-        """Run the experts in ``streams`` jointly over ``prefix``; returns each one's final hidden states."""
+    def prepare(self, streams: Mapping[str, Stream], prefix: KVPrefix | None = None) -> CallPlan:
+        """Check ``streams`` against ``prefix`` and build what a call needs besides the tokens: the mask, the
+        positions and their RoPE tables. It reads only the streams' metadata (valid, segment, position ids,
+        lengths, dtype), so one plan serves every call whose streams share it (the sampling steps)."""
         names = [n for n in self.names if n in streams]
         if len(names) != len(streams):
             raise KeyError(f"streams for unknown experts: {sorted(set(streams) - set(self.names))}")
@@ -157,11 +177,20 @@ class MoT(nn.Module):
         q_meta = TokenMeta.cat(metas)
         k_meta = TokenMeta.cat([prefix.meta, q_meta]) if prefix is not None else q_meta
         offset = prefix.length if prefix is not None else 0
-        plan = AttentionPlan.build(self.config.attention_backend, self.rules.to(device), q_meta, k_meta, offset)
+        attention = AttentionPlan.build(self.config.attention_backend, self.rules.to(device), q_meta, k_meta, offset)
         cos, sin = self.rope(torch.cat(positions, dim=2), ref.dtype)
-        lengths = [streams[n].tokens.shape[1] for n in names]
-        cos_s, sin_s = cos.split(lengths, dim=1), sin.split(lengths, dim=1)
+        lengths = tuple(streams[n].tokens.shape[1] for n in names)
+        return CallPlan(tuple(names), lengths, attention, cos.split(lengths, dim=1), sin.split(lengths, dim=1),
+                        k_meta, next_pos, prefix.experts if prefix is not None else ())
 
+    def forward(self, streams: Mapping[str, Stream], prefix: KVPrefix | None = None,
+                keep_kv: bool = False, plan: CallPlan | None = None) -> MoTOutput:
+        """Run the experts in ``streams`` jointly over ``prefix``; returns each one's final hidden states.
+        ``plan``: :meth:`prepare`'s result for streams with this call's metadata and this prefix (built here
+        when None)."""
+        if plan is None:
+            plan = self.prepare(streams, prefix)
+        names, lengths = plan.names, plan.lengths
         hidden = {n: streams[n].tokens for n in names}
         keys, values = [], []
         for li in range(self.num_layers):
@@ -169,15 +198,15 @@ class MoT(nn.Module):
             for i, n in enumerate(names):
                 layer = self.experts[n].layers[li]
                 q, k, v = self._maybe_ckpt(n, layer.qkv, hidden[n])
-                qs.append(apply_rope(q, cos_s[i], sin_s[i]))
-                ks.append(apply_rope(k, cos_s[i], sin_s[i]))
+                qs.append(apply_rope(q, plan.cos[i], plan.sin[i]))
+                ks.append(apply_rope(k, plan.cos[i], plan.sin[i]))
                 vs.append(v)
             k_all = torch.cat(([prefix.keys[li]] if prefix is not None else []) + ks, dim=2)
             v_all = torch.cat(([prefix.values[li]] if prefix is not None else []) + vs, dim=2)
             if keep_kv:
                 keys.append(k_all)
                 values.append(v_all)
-            attn = plan(torch.cat(qs, dim=2), k_all, v_all).split(lengths, dim=2)
+            attn = plan.attention(torch.cat(qs, dim=2), k_all, v_all).split(lengths, dim=2)
             for i, n in enumerate(names):
                 expert = self.experts[n]
                 x = self._maybe_ckpt(n, expert.layers[li].finish, hidden[n], attn[i])
@@ -185,8 +214,8 @@ class MoT(nn.Module):
         out = {n: self.experts[n].norm(hidden[n]) for n in names}
         new_prefix = None
         if keep_kv:
-            new_prefix = KVPrefix(tuple(keys), tuple(values), k_meta, next_pos,
-                                  (prefix.experts if prefix else ()) + tuple(names))
+            new_prefix = KVPrefix(tuple(keys), tuple(values), plan.k_meta, plan.next_position,
+                                  plan.prefix_experts + names)
         return MoTOutput(out, new_prefix)
 
     def _maybe_ckpt(self, name: str, fn, *args):
