@@ -210,7 +210,7 @@ class VLGAPolicy(nn.Module):
         finally:
             planner.ego_status_source = previous
 
-    def compile_planning(self, backend: str = "inductor", mode: str | None = "reduce-overhead") -> None:
+    def compile_planning(self, backend: str | Callable = "inductor", mode: str | None = "reduce-overhead") -> None:
         """Compile the split sampling step once for ``plan(compile=True)``, reused across plans (a new batch
         size or device recompiles): ``torch.compile(fullgraph=True, dynamic=False)``; ``mode`` (inductor only;
         reduce-overhead captures CUDA graphs on a GPU)."""

@@ -45,7 +45,7 @@ def _world(forward, right):
 
 def _agent(tmp_path, monkeypatch, traj, route_fr, **cfg):
     planner = FakePlanner(traj)
-    monkeypatch.setattr("vlga.closed_loop.agent.load_planner", lambda config, checkpoint: planner)
+    monkeypatch.setattr("vlga.closed_loop.agent.load_planner", lambda config, checkpoint, **_: planner)
     lines = ["planner_config: model.yaml", "checkpoint: model.safetensors", "device: cpu",
              "image_size: [18, 32]", *(f"{k}: {v}" for k, v in cfg.items())]
     (tmp_path / "agent.yaml").write_text("\n".join(lines) + "\n")

@@ -31,7 +31,7 @@ def _write_config(folder, **extra):
 
 def _agent(monkeypatch, conf):
     monkeypatch.setattr("vlga.closed_loop.agent.load_planner",
-                        lambda config, checkpoint: FakePlanner(STRAIGHT))
+                        lambda config, checkpoint, **_: FakePlanner(STRAIGHT))
     agent = VLGAAgent("localhost", 2000)
     set_route(agent, AHEAD)
     agent.setup(conf)

@@ -44,7 +44,7 @@ def _drive(tmp_path, monkeypatch, route, options):
     """The agent at every recorded pose of ``route`` -> (its 3-way commands, its route RoadOptions)."""
     tmp_path.mkdir()
     planner = RecordingPlanner()
-    monkeypatch.setattr("vlga.closed_loop.agent.load_planner", lambda config, checkpoint: planner)
+    monkeypatch.setattr("vlga.closed_loop.agent.load_planner", lambda config, checkpoint, **_: planner)
     (tmp_path / "agent.yaml").write_text("checkpoint: m.safetensors\ndevice: cpu\nimage_size: [18, 32]\n")
     agent = VLGAAgent("localhost", 2000)
     agent.set_global_plan(*_route_plan(route, options))

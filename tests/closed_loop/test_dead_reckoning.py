@@ -57,7 +57,7 @@ def _noisy_input(ego_xy, rng, speed=5.0):
 @pytest.mark.parametrize("past_source, max_error_m", [("gnss", None), ("dead_reckoning", 1e-3)])
 def test_past_waypoints_under_the_harness_gnss_noise(tmp_path, monkeypatch, past_source, max_error_m):
     planner = FakePlanner(STRAIGHT)
-    monkeypatch.setattr("vlga.closed_loop.agent.load_planner", lambda config, checkpoint: planner)
+    monkeypatch.setattr("vlga.closed_loop.agent.load_planner", lambda config, checkpoint, **_: planner)
     (tmp_path / "agent.yaml").write_text(f"checkpoint: m.safetensors\ndevice: cpu\nimage_size: [18, 32]\n"
                                          f"dtype: float32\npast_source: {past_source}\n")
     agent = VLGAAgent("localhost", 2000)
@@ -82,7 +82,7 @@ def test_past_waypoints_under_the_harness_gnss_noise(tmp_path, monkeypatch, past
 
 
 def test_unknown_past_source_is_one_line(tmp_path, monkeypatch):
-    monkeypatch.setattr("vlga.closed_loop.agent.load_planner", lambda config, checkpoint: None)
+    monkeypatch.setattr("vlga.closed_loop.agent.load_planner", lambda config, checkpoint, **_: None)
     (tmp_path / "agent.yaml").write_text("checkpoint: m.safetensors\npast_source: imu\n")
     message = r"agent\.yaml\.past_source: 'imu' is not one of gnss, dead_reckoning"
     with pytest.raises(ConfigError, match=message):

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -78,11 +79,12 @@ class VLGAAgent(AutonomousAgent):
         self.last_output = None
         self.planned_trajectory = None
         self.step = -1
+        self.controller_s = 0.0
         self.metric_info = self._metric_recorder()
 
     def _load_planner(self) -> Planner:
         """The trained policy the config names; a baseline agent overrides this."""
-        return load_planner(self.cfg.planner_config, self.cfg.checkpoint)
+        return load_planner(self.cfg.planner_config, self.cfg.checkpoint, compile=self.cfg.compile)
 
     def _metric_recorder(self) -> MetricInfoRecorder | None:
         """``<metric_dir or $SAVE_PATH>/<save name>/metric_info.json``; None when neither is set."""
@@ -140,7 +142,9 @@ class VLGAAgent(AutonomousAgent):
                             self._ego_status(frame), three_way_command(road_option),
                             b2d_command_index(road_option), target, self.device)
         self.planned_trajectory = self._plan(batch)
+        start = time.perf_counter()
         self.last_output = self.controller.step(self.planned_trajectory, frame.speed, target)
+        self.controller_s += time.perf_counter() - start
         self.step += 1
         # The leaderboard's base class finds the ego actor (``hero_actor``); without one nothing is logged.
         hero = getattr(self, "hero_actor", None)
@@ -148,7 +152,23 @@ class VLGAAgent(AutonomousAgent):
             self.metric_info.add(self.step, actor_metric_frame(hero))
         return make_control(self.last_output.steer, self.last_output.throttle, self.last_output.brake)
 
+    def time_split(self) -> dict[str, float]:
+        """ms per tick so far: the plan's parts (a :class:`CheckpointPlanner`'s ``times``; ``per step`` is one
+        sampling step) and the controller."""
+        ticks = max(self.step + 1, 1)
+        planner_times = getattr(self.planner, "times", {})
+        split = {k: 1e3 * v / ticks for k, v in planner_times.items()}
+        steps = getattr(self.planner, "sample_steps", None)
+        if "steps" in split and steps:
+            split["per step"] = split["steps"] / steps
+        split["controller"] = 1e3 * self.controller_s / ticks
+        return split
+
     def destroy(self) -> None:
+        if self.step >= 0:  # one line per route: where its ticks' time went
+            parts = ", ".join(f"{k} {v:.2f}" for k, v in self.time_split().items())
+            print(f"VLGAAgent{' ' + self.save_name if self.save_name else ''}: ms per tick over {self.step + 1} "
+                  f"ticks: {parts}", file=sys.stderr)
         if self.metric_info is not None:
             self.metric_info.close()
         self.planner = None

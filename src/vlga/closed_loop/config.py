@@ -6,6 +6,7 @@ Example::
     planner_config: configs/model/vlga_base.yaml    # relative paths are relative to this file
     ego_status_source: none                   # sensors | none | predicted
     dtype: bfloat16                           # bfloat16 | float32
+    compile: false                            # true: the planner's sampling step runs compiled
     rig: bench2drive                          # bench2drive | synth (vlga.closed_loop.rigs.RIGS)
     controller: {turn: {kp: 0.75, ki: 0.75, kd: 0.3, window: 40}, aim_rule: segment_midpoint,
                  max_speed_mps: 5.0}         # the zoo's UniAD agent's throttle cut; VAD's is none (null)
@@ -56,6 +57,9 @@ class AgentConfig:
     #: and with neither it is not written.
     metric_dir: str | None = None
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    #: Plan with the compiled sampling step (torch.compile; CUDA graphs on a GPU). The first tick of each
+    #: prompt length compiles (about a minute on a CPU), later ones reuse it.
+    compile: bool = False
 
 
 def split_harness_path(path_to_conf_file: str) -> tuple[str, str | None]:

@@ -29,11 +29,16 @@ class Planner(Protocol):
 
 
 class CheckpointPlanner:
-    """A trained policy behind the :class:`Planner` protocol."""
+    """A trained policy behind the :class:`Planner` protocol. ``compile``: plan with the compiled sampling step
+    (``VLGAPolicy.plan(compile=True)``; one compile per prompt length, on the first tick that has it).
+    ``times``: seconds per part of the plans so far (``VLGAPolicy.plan``'s ``times``: encode, mask, steps)."""
 
-    def __init__(self, policy: VLGAPolicy):
+    def __init__(self, policy: VLGAPolicy, compile: bool = False):
         self.policy = policy.eval()
         self.processor = policy.processor()
+        self.compile = compile
+        self.times: dict[str, float] = {}
+        self.sample_steps = getattr(policy.experts[policy.config.planner].config, "num_sample_steps", None)
 
     @torch.no_grad()
     def plan(self, batch: dict[str, Tensor], ego_status_source: str) -> Tensor:
@@ -45,10 +50,11 @@ class CheckpointPlanner:
         if images.dtype == torch.uint8:
             batch = {**batch, "images": images.float().div(255.0)}
         source = AGENT_EGO_SOURCES[ego_status_source]
-        return self.policy.plan(self.processor(batch), ego_status_source=source)["trajectory"].float()
+        return self.policy.plan(self.processor(batch), ego_status_source=source, compile=self.compile,
+                                times=self.times)["trajectory"].float()
 
 
-def load_planner(config_path: str | None, checkpoint: str) -> CheckpointPlanner:
+def load_planner(config_path: str | None, checkpoint: str, compile: bool = False) -> CheckpointPlanner:
     """A planner from a Lightning ``.ckpt`` (its own policy config; ``config_path`` may be None) or from an
     exported ``.safetensors`` plus the ``configs/model/*.yaml`` it was trained with."""
-    return CheckpointPlanner(load_policy(checkpoint, config_path))
+    return CheckpointPlanner(load_policy(checkpoint, config_path), compile)

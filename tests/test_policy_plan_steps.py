@@ -1,0 +1,121 @@
+"""The split sampling step: the planner's conditioning and the MoT's mask / positions are built once per plan,
+each step embeds only the actions; plans equal today's per-step re-embed, eager or compiled."""
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+import torch
+from torch._dynamo.testing import CompileCounter
+
+import vlga.heads.unidrivevla_conditioning as conditioning_module
+import vlga.mot.attention as attention_module
+from vlga.data.random_batch import random_batch
+from vlga.policy import ExpertSpec, VLGAPolicy, load_policy_config
+
+TINY = Path(__file__).parents[1] / "configs/model/tiny.yaml"
+
+
+def tiny(planner_type: str = "unidrivevla_action") -> VLGAPolicy:
+    torch.manual_seed(0)
+    config = load_policy_config(TINY)
+    if planner_type != "unidrivevla_action":  # the legacy A, which does not split its embed
+        spec = config.experts["action"]
+        block = {k: v for k, v in spec.config.items() if k != "status_dims"} | {"num_sample_steps": 2}
+        config = dataclasses.replace(config, experts={**config.experts, "action": ExpertSpec(planner_type, block)})
+    return VLGAPolicy(config).eval()
+
+
+def demo(policy: VLGAPolicy, seed: int = 0) -> dict:
+    batch = policy.processor()(random_batch(1, (64, 96), seed=seed))
+    batch["action_noise"] = torch.randn(1, 6, 2, generator=torch.Generator().manual_seed(seed + 1))
+    return batch
+
+
+def todays_step(policy: VLGAPolicy, batch: dict, **kwargs) -> torch.Tensor:
+    """The plan with the planner's split hidden: every step re-embeds and rebuilds the mask (the fallback)."""
+    planner = policy.experts[policy.config.planner]
+    planner.condition = lambda *_: None
+    try:
+        return policy.plan(batch, **kwargs)["trajectory"]
+    finally:
+        del planner.condition
+
+
+@pytest.fixture(scope="module")
+def policy():
+    return tiny()
+
+
+@pytest.mark.parametrize("source", ["gt", "predicted"])
+def test_split_plan_equals_todays_step(policy, source):
+    batch = demo(policy)
+    split = policy.plan(batch, ego_status_source=source)["trajectory"]
+    # today's step: tests/test_policy.py compares it with the full recompute
+    torch.testing.assert_close(split, todays_step(policy, batch, ego_status_source=source), atol=1e-5, rtol=0)
+
+
+class Counts:
+    """Calls of the per-plan parts: the dense mask, the RoPE tables, the status / history tokens and the time
+    embedding's frequencies."""
+
+    def __init__(self, policy: VLGAPolicy, monkeypatch):
+        self.n = {"mask": 0, "rope": 0, "status": 0, "history": 0, "frequencies": 0}
+        tokens = policy.experts["action"].tokens
+        for key, module in (("rope", policy.mot.rope), ("status", tokens.status_mlp),
+                            ("history", tokens.hist_traj_encoder)):
+            module.register_forward_hook(lambda *_, key=key: self.bump(key))
+        for key, where, name in (("mask", attention_module, "dense_mask"),
+                                 ("frequencies", conditioning_module, "time_frequencies")):
+            original = getattr(where, name)
+            monkeypatch.setattr(where, name, lambda *a, key=key, original=original, **k: self.bump(key) or
+                                original(*a, **k))
+
+    def bump(self, key: str) -> None:
+        self.n[key] += 1
+
+    def take(self) -> dict[str, int]:
+        out, self.n = self.n, dict.fromkeys(self.n, 0)
+        return out
+
+
+def test_mask_positions_and_conditioning_are_built_once_per_plan(monkeypatch):
+    policy = tiny()  # hooks stay on this policy only
+    steps = policy.experts["action"].config.num_sample_steps
+    assert steps == 10
+    counts = Counts(policy, monkeypatch)
+    batch = demo(policy)
+    times: dict[str, float] = {}
+    policy.plan(batch, times=times)
+    # once for the U/P/G prefix, once for all sampling steps together
+    assert counts.take() == {"mask": 2, "rope": 2, "status": 1, "history": 1, "frequencies": 1}
+    assert set(times) == {"encode", "mask", "steps"} and all(v > 0 for v in times.values())
+    todays_step(policy, batch)
+    assert counts.take() == {"mask": 1 + steps, "rope": 1 + steps, "status": steps, "history": steps,
+                             "frequencies": steps}
+
+
+def test_compiled_plan_is_one_graph_reused_across_plans_and_equals_eager():
+    policy = tiny()
+    counter = CompileCounter()  # runs the graph Dynamo captured as it is, and counts the captures
+    policy.compile_planning(backend=counter)
+    first, other = demo(policy, 0), demo(policy, 1)
+    # the next tick: other images, status and noise, the same command (U's prompt names it: another command
+    # is another prefix length and compiles once more)
+    later = {**first, "images": other["images"], "ego_velocity": first["ego_velocity"] + 1.0,
+             "action_noise": other["action_noise"]}
+    for batch in (first, later):
+        compiled = policy.plan(batch, compile=True)["trajectory"]
+        torch.testing.assert_close(compiled, policy.plan(batch)["trajectory"], atol=1e-5, rtol=0)
+    # fullgraph: a graph break would have raised; the second plan reused the first one's graph
+    assert counter.frame_count == 1 and counter.op_count > 0
+
+
+def test_a_planner_without_the_split_plans_as_before():
+    policy = tiny("action")
+    batch = demo(policy)
+    assert policy.experts["action"].condition(batch, {}) is None
+    cached = policy.plan(batch)["trajectory"]
+    torch.testing.assert_close(cached, policy.plan(batch, cached=False)["trajectory"], atol=1e-5, rtol=0)
+    with pytest.raises(ValueError, match="needs cached=True and a planner that splits its embed"):
+        policy.plan(batch, compile=True)
