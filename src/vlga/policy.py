@@ -230,8 +230,7 @@ class VLGAPolicy(nn.Module):
         if conditioning is not None:
             if compile and self._compiled_step is None:
                 self.compile_planning()
-            step = self._split_step(conditioning, prefix, batch, self._compiled_step if compile else
-                                    self._sample_step, clock)
+            step = self._split_step(conditioning, prefix, batch, compile, clock)
         elif compile:
             raise ValueError(f"plan(compile=True) needs cached=True and a planner that splits its embed "
                              f"('{name}' is {type(planner).__name__}; see Expert.condition)")
@@ -249,10 +248,11 @@ class VLGAPolicy(nn.Module):
         return {**{f"{n}.{k}": v for n, o in result.outputs.items() for k, v in o.items()}, **generated}
 
     def _split_step(self, conditioning: Mapping[str, Tensor], prefix: KVPrefix | None, batch: Mapping[str, Any],
-                    run: Callable[..., Mapping[str, Tensor]], clock: _Clock) -> StepFn:
+                    compiled: bool, clock: _Clock) -> StepFn:
         """The sampling step over a split embed: the MoT's call plan comes from the first step's stream (every
-        step shares its metadata) and serves them all; ``run`` is :meth:`_sample_step`, eager or compiled."""
+        step shares its metadata) and serves them all; each step runs :meth:`_sample_step`, eager or compiled."""
         calls: list[CallPlan] = []
+        run = self._compiled_step if compiled else self._sample_step
 
         def step(overrides: Mapping[str, Any]) -> Mapping[str, Tensor]:
             merged = {**batch, **overrides}
@@ -261,6 +261,10 @@ class VLGAPolicy(nn.Module):
                 name = self.config.planner
                 calls.append(self.mot.prepare({name: self.experts[name].embed_step(conditioning, merged)}, prefix))
                 clock.lap("mask")
+            if compiled:
+                # CUDA graphs (reduce-overhead) may reuse their output buffers now: the last step's velocity
+                # was consumed by the sampler; a no-op elsewhere.
+                torch.compiler.cudagraph_mark_step_begin()
             return run(conditioning, calls[0], prefix, merged)
 
         return step
