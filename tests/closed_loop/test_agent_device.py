@@ -47,7 +47,7 @@ def test_setup_puts_the_planner_on_the_configured_device(tmp_path, tiny_export):
 def test_a_device_this_machine_lacks_is_refused_at_setup(tmp_path, monkeypatch, line, visible, message):
     monkeypatch.setattr(torch.cuda, "device_count", lambda: visible)
 
-    def no_model(*args):
+    def no_model(*args, **kwargs):
         raise AssertionError("the model was loaded before the device was checked")
 
     monkeypatch.setattr("vlga.closed_loop.agent.load_planner", no_model)
