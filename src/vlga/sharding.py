@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from torch import nn
 from torch.distributed.device_mesh import DeviceMesh
-from torch.distributed.fsdp import fully_shard
+from torch.distributed.fsdp import fully_shard, register_fsdp_forward_method
 
 from vlga.policy import VLGAPolicy
 
@@ -53,4 +53,5 @@ def shard_policy(policy: VLGAPolicy, mesh: DeviceMesh) -> VLGAPolicy:
     for part in trained_parts(policy):
         fully_shard(part, mesh=mesh, ignored_params=replicated)
     fully_shard(policy, mesh=mesh, ignored_params=replicated)
+    register_fsdp_forward_method(policy, "plan")
     return policy

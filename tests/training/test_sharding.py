@@ -1,17 +1,19 @@
-"""The FSDP2 plan on two gloo CPU processes trains, averages, checkpoints and exports like one process.
+"""The FSDP2 plan on two gloo CPU processes trains, averages, checkpoints, plans and exports like one process.
 
-Data parallelism (DDP or FSDP) minimises the mean over ranks of each rank's loss, and each rank draws its
-step's noise from the same seed. The reference is therefore one process that runs the same two half-batches
-with the same seeds and averages their gradients. Then only the order of one fp32 sum differs (the
-reduce-scatter adds in its own order), so after one step the weights agree to fp32 tolerance, not bitwise.
-A resumed sharded run repeats the uninterrupted one's sums in the same order, so that comparison is bitwise.
-(Later steps are not compared with the reference: bf16 autocast rounds the fp32-close weights, and one
-flipped rounding moves a gradient by bf16's 1e-3, which Adam turns into a visible step.)
+Data parallelism (DDP or FSDP) minimises the mean over ranks of each rank's loss; every loss is a mean the
+ranks share the normaliser of (the pointmap loss divides by the ranks' mean valid-pixel count), so that mean is
+the loss of one process on the global batch, which is the reference. The flow-matching noise and times are
+fixed per sample (:class:`Draws`), so a rank draws what the reference draws for the same samples. The second
+half-batch has few valid LiDAR pixels: per-rank means would weight its pixels more than the reference does.
+Then only the order of fp32 sums differs (the reduce-scatter adds in its own order; a matmul over 4 samples
+blocks differently from one over 2), so the gradients and plans agree to fp32 tolerance, not bitwise. A
+resumed sharded run repeats the uninterrupted one's sums in the same order, so that comparison is bitwise.
 """
 
 from __future__ import annotations
 
 import io
+import sys
 from pathlib import Path
 
 import pytest
@@ -26,6 +28,7 @@ from torch.distributed.checkpoint.state_dict import (StateDictOptions, get_model
 from vlga import ema
 from vlga.checkpoints import Checkpoint, inference_state_dict, load_weights
 from vlga.data.random_batch import random_batch
+from vlga.nn.flow_matching import interpolate
 from vlga.policy import VLGAPolicy, load_policy_config
 from vlga.sharding import shard_policy
 from vlga.training.stage import Stage
@@ -36,44 +39,81 @@ FULL = StateDictOptions(full_state_dict=True, cpu_offload=True)
 
 
 def build() -> tuple[VLGAPolicy, Stage]:
-    """The tiny joint-stage policy, U in bfloat16 as its published-weights loader leaves it, every expert
-    checkpointing its layers as the paper-size configs do (recomputation runs inside the sharded units)."""
+    """The tiny joint-stage policy in the trainer's modes (frozen experts in eval mode), every expert
+    checkpointing its layers as the paper-size configs do (recomputation runs inside the sharded units). In
+    fp32: under bf16 autocast a matmul over 4 samples rounds differently from one over 2 (tests/training/
+    test_strategy.py runs the plan with U in bfloat16 under autocast)."""
     torch.manual_seed(1)
     policy = VLGAPolicy(load_policy_config(TINY))
     for expert in policy.experts.values():
         expert.config.gradient_checkpointing = True
     stage = Stage({"action.flow": 1.0, "geometry.pointmap": 0.1}, ["geometry.*", "action.*"])
     stage.apply(policy)
-    policy.experts["understanding"].to(torch.bfloat16)
-    return policy, stage
+    return policy.train(), stage
+
+
+def raw_batch() -> dict:
+    """The global batch of WORLD * HALF samples; the last half keeps a fifth of its LiDAR pixels."""
+    raw = random_batch(WORLD * HALF, (32, 64), seed=3)
+    sparse = torch.rand(raw["pointmap_valid"][HALF:].shape, generator=torch.Generator().manual_seed(4)) < 0.2
+    raw["pointmap_valid"][HALF:] &= sparse
+    raw["pointmap"] *= raw["pointmap_valid"][..., None]
+    raw["action_noise"] = torch.randn(WORLD * HALF, 6, 2, generator=torch.Generator().manual_seed(5))
+    return raw
+
+
+def whole(policy: VLGAPolicy) -> dict:
+    return policy.processor()(raw_batch())
 
 
 def halves(policy: VLGAPolicy) -> list[dict]:
-    raw = random_batch(WORLD * HALF, (32, 64), seed=3)
-    return [policy.processor()({k: v[r * HALF:(r + 1) * HALF] for k, v in raw.items()}) for r in range(WORLD)]
+    """Each rank's half of the processed global batch, as a distributed sampler splits it (split after the
+    processor, which pads the prompts to the longest one in the batch it is given)."""
+    batch = whole(policy)
+    return [{k: v[r * HALF:(r + 1) * HALF] for k, v in batch.items()} for r in range(WORLD)]
+
+
+class Draws:
+    """Stands in for the planner's ``training_point``: the noise and times of sample i at step k are a function
+    of (i, k) alone, so ``rows`` (a rank's samples of the global batch) draw what one process on the global
+    batch draws for them."""
+
+    def __init__(self, rows: slice = slice(None)):
+        self.rows, self.step = rows, 0
+
+    def __call__(self, actions: torch.Tensor, alpha: float, beta: float, t_min: float):
+        gen = torch.Generator().manual_seed(SEED + self.step)
+        noise = torch.randn(WORLD * HALF, *actions.shape[1:], generator=gen)[self.rows].to(actions)
+        t = (t_min + (1 - t_min) * torch.rand(WORLD * HALF, generator=gen))[self.rows].to(actions)
+        return noise, t, interpolate(actions, noise, t)
+
+
+def fixed_draws(patch: pytest.MonkeyPatch, rows: slice = slice(None)) -> Draws:
+    """:class:`Draws` for ``rows`` in place of the tiny policy's planner's draws (its module's import)."""
+    draws = Draws(rows)
+    patch.setattr(sys.modules[type(build()[0].experts["action"]).__module__], "training_point", draws)
+    return draws
 
 
 class Run:
     """Policy, AdamW and the EMA shadow, stepped as the trainer steps them."""
 
-    def __init__(self, policy: VLGAPolicy, stage: Stage):
-        self.policy, self.stage, self.step_count = policy, stage, 0
+    def __init__(self, policy: VLGAPolicy, stage: Stage, draws: Draws):
+        self.policy, self.stage, self.draws, self.step_count = policy, stage, draws, 0
         self.opt = torch.optim.AdamW([p for p in policy.parameters() if p.requires_grad], lr=1e-3)
         self.shadow = ema.shadow_of(policy.experts.named_parameters())
 
-    def step(self, batches: list[dict]) -> float:
-        """The mean loss over ``batches`` and, under sharding, over the ranks (what the gradient is of)."""
-        losses = []
-        for batch in batches:
-            torch.manual_seed(SEED + self.step_count)  # as VLGAModule.training_step
-            with torch.autocast("cpu", dtype=torch.bfloat16):  # precision bf16-mixed
-                losses.append(self.policy(batch, self.stage.active)[0])
-        (sum(losses) / len(losses)).backward()
+    def step(self, batch: dict) -> float:
+        """The loss of ``batch``; under sharding its mean over the ranks (what the gradient is of)."""
+        self.draws.step = self.step_count
+        loss = self.policy(batch, self.stage.active)[0]
+        loss.backward()
+        self.grads = {n: ema.full(p.grad).clone() for n, p in self.policy.named_parameters() if p.requires_grad}
         self.opt.step()
         self.opt.zero_grad()
         self.step_count += 1
         ema.update(self.shadow, dict(self.policy.experts.named_parameters()), MOMENTUM)
-        mean = torch.stack(losses).detach().mean()
+        mean = loss.detach().clone()
         if dist.is_initialized():
             dist.all_reduce(mean)
             mean /= dist.get_world_size()
@@ -96,7 +136,23 @@ class Run:
 
     def state(self) -> dict[str, dict[str, torch.Tensor]]:
         trained = {n: ema.full(p.detach()).clone() for n, p in self.policy.named_parameters() if p.requires_grad}
-        return {"trained": trained, "ema": ema.gathered(self.shadow)}
+        return {"trained": trained, "ema": ema.gathered(self.shadow), "grads": self.grads}
+
+
+def planned(policy: VLGAPolicy, batch: dict, source: str) -> torch.Tensor:
+    """(B, 6, 2) waypoints as ``VLGAModule.plan`` returns them (in eval mode, as Lightning evaluates)."""
+    policy.eval()
+    try:
+        return policy.plan(batch, ego_status_source=source)["trajectory"]
+    finally:
+        policy.train()
+
+
+def all_rows(t: torch.Tensor) -> torch.Tensor:
+    """Every rank's rows of ``t``, in rank order (the global batch's)."""
+    parts = [torch.empty_like(t) for _ in range(WORLD)]
+    dist.all_gather(parts, t.contiguous())
+    return torch.cat(parts)
 
 
 def from_disk(obj):
@@ -110,14 +166,18 @@ def sharded(rank: int, out: str) -> None:
     dist.init_process_group("gloo", init_method=f"file://{out}/pg", rank=rank, world_size=WORLD)
     torch.set_num_threads(1)
     mesh = dist.device_mesh.init_device_mesh("cpu", (WORLD,))
+    draws = fixed_draws(pytest.MonkeyPatch(), slice(rank * HALF, (rank + 1) * HALF))  # ends with the process
     policy, stage = build()
     batch = halves(policy)[rank]
-    run = Run(shard_policy(policy, mesh), stage)
-    result = {"loss": run.step([batch]), "after_1": run.state(), "checkpoint": run.checkpoint()}
-    result["loss_2"], result["after_2"] = run.step([batch]), run.state()
-    resumed = Run(shard_policy(build()[0], mesh), stage)
+    run = Run(shard_policy(policy, mesh), stage, draws)
+    # Planning first, as `vlga test` / `vlga predict` do in a fresh process (the root unit not yet initialised).
+    plans = {source: all_rows(planned(policy, batch, source)) for source in ("gt", "predicted")}
+    result = {"plans": plans}
+    result |= {"loss": run.step(batch), "after_1": run.state(), "checkpoint": run.checkpoint()}
+    result["loss_2"], result["after_2"] = run.step(batch), run.state()
+    resumed = Run(shard_policy(build()[0], mesh), stage, draws)
     resumed.restore(result["checkpoint"])
-    result["resumed_loss_2"], result["resumed_2"] = resumed.step([batch]), resumed.state()
+    result["resumed_loss_2"], result["resumed_2"] = resumed.step(batch), resumed.state()
     if rank == 0:
         torch.save(result, f"{out}/sharded.pt")
     dist.destroy_process_group()
@@ -128,9 +188,13 @@ def runs(tmp_path_factory):
     out = tmp_path_factory.mktemp("fsdp")
     mp.spawn(sharded, args=(str(out),), nprocs=WORLD, join=True)
     got = torch.load(out / "sharded.pt", weights_only=True)
-    policy, stage = build()
-    ref = Run(policy, stage)
-    want = {"loss": ref.step(halves(policy)), "after_1": ref.state(), "checkpoint": ref.checkpoint()}
+    with pytest.MonkeyPatch.context() as patch:
+        draws = fixed_draws(patch)
+        policy, stage = build()
+        ref = Run(policy, stage, draws)
+        batch = whole(policy)
+        plans = {source: planned(policy, batch, source) for source in ("gt", "predicted")}
+        want = {"plans": plans, "loss": ref.step(batch), "after_1": ref.state()}
     return got, want
 
 
@@ -144,10 +208,17 @@ def assert_same(got: dict, want: dict, exact: bool = False) -> None:
 
 
 def test_one_sharded_step_equals_one_process_on_the_global_batch(runs):
+    # Gradients, not Adam's step: Adam's first step is about lr * sign(g), so a gradient that is zero up to fp32
+    # noise (an attention key bias) steps by up to lr either way.
     got, want = runs
     assert got["loss"] == pytest.approx(want["loss"], rel=1e-6)
-    assert_same(got["after_1"]["trained"], want["after_1"]["trained"])
-    assert_same(got["after_1"]["ema"], want["after_1"]["ema"])
+    assert_same(got["after_1"]["grads"], want["after_1"]["grads"])
+
+
+def test_sharded_plans_equal_one_process_on_the_global_batch(runs):
+    got, want = runs
+    for source, plan in want["plans"].items():
+        torch.testing.assert_close(got["plans"][source], plan, rtol=1e-5, atol=1e-5, msg=source)
 
 
 def test_resume_under_sharding_continues_as_the_uninterrupted_run(runs):
@@ -157,14 +228,19 @@ def test_resume_under_sharding_continues_as_the_uninterrupted_run(runs):
         assert_same(got["resumed_2"][part], got["after_2"][part], exact=True)
 
 
-def test_export_of_a_sharded_checkpoint_matches_the_unsharded_one(runs, tmp_path):
-    # What `vlga export` does with a run's last.ckpt: a fresh single-process policy loads it (EMA weights).
-    exports = [export_of(run["checkpoint"], tmp_path / f"{i}.ckpt") for i, run in enumerate(runs)]
-    # The frozen perception front end's BatchNorms run in training mode, so their running statistics follow
-    # each rank's own half-batch (one process: both halves in turn); they are no weights of this plan's.
-    exports = [{k: v for k, v in e.items() if ".running_" not in k and "num_batches_tracked" not in k}
-               for e in exports]
-    assert_same(exports[0], exports[1])
+def test_export_of_a_sharded_checkpoint_holds_the_runs_averaged_weights(runs, tmp_path):
+    # What `vlga export` does with a run's last.ckpt: a fresh single-process policy loads it (EMA weights). The
+    # expectation comes from the ranks' shadows gathered whole by DTensor.full_tensor, not the state-dict API.
+    got, _ = runs
+    exported = export_of(got["checkpoint"], tmp_path / "sharded.ckpt")
+    policy, _ = build()
+    with torch.no_grad():
+        for name, p in policy.experts.named_parameters():
+            if name in got["after_1"]["ema"]:
+                p.copy_(got["after_1"]["ema"][name])
+    want = inference_state_dict(policy)
+    assert any(f"mot.experts.{n}" in want for n in got["after_1"]["ema"])  # the export holds averaged weights
+    assert_same(exported, want, exact=True)
 
 
 def export_of(ckpt: dict, path: Path) -> dict[str, torch.Tensor]:

@@ -7,11 +7,13 @@ import torch.nn.functional as F
 from einops import rearrange
 from torch import Tensor
 
+from vlga.nn.rank_mean import mean_over_ranks
+
 
 def pointmap_loss(
     pred_xyz_m: Tensor, conf_logit: Tensor, gt_xyz_m: Tensor, valid: Tensor, b_floor: float
 ) -> Tensor:
-    """Mean over valid pixels of ‖x̂ − x‖₁ / b + log b, b = softplus(c) + b_floor.
+    """Mean over valid pixels (of every data-parallel rank) of ‖x̂ − x‖₁ / b + log b, b = softplus(c) + b_floor.
 
     pred_xyz_m / gt_xyz_m (..., 3) metres in one frame; conf_logit (...); valid (...) bool. ‖·‖₁ sums the
     three axes (the norm's definition). The floor keeps the loss bounded below by log(b_floor): without it a
@@ -20,7 +22,9 @@ def pointmap_loss(
     b = F.softplus(conf_logit.float()) + b_floor
     residual_m = (pred_xyz_m.float() - gt_xyz_m.float()).abs().sum(-1)
     per_pixel = residual_m / b + torch.log(b)
-    count = valid.sum()
+    # Under data parallelism each rank divides by the ranks' mean valid count, so the averaged gradients are
+    # those of one mean over every rank's valid pixels (a per-rank mean would weight the ranks equally).
+    count = mean_over_ranks(valid.sum().float())
     # An all-invalid batch still returns a graph-connected zero so DDP sees every parameter used.
     return torch.where(valid, per_pixel, 0.0).sum() / count.clamp(min=1)
 
