@@ -1,44 +1,70 @@
-"""Two CPU processes (gloo DDP) train like one process with the same global batch."""
+"""Two CPU processes (gloo DDP) compute the gradients of one process on the same global batch.
+
+The ranks run :class:`torch.nn.parallel.DistributedDataParallel` over the tiny joint-stage policy, each on its
+half of the global batch, with the same per-sample flow-matching draws as the one process (the helpers of
+test_sharding.py: fp32, a half-batch with few valid LiDAR pixels). After one backward every rank holds the
+all-reduced mean gradient, which must equal the single process's to fp32 tolerance: ranks that stepped alone
+(no all-reduce) would hold their own half's gradients, and per-rank loss means would weight the sparse half's
+pixels more. One short Lightning run checks that `vlga fit --trainer.strategy ddp` trains on two ranks.
+"""
 
 import subprocess
 import sys
 
+import pytest
 import torch
+import torch.distributed as dist
+import torch.multiprocessing as mp
+from torch.nn.parallel import DistributedDataParallel
 
 from conftest import fast
-from vlga.cli import build_cli
+from test_sharding import HALF, WORLD, assert_same, build, fixed_draws, halves, whole
 
 
-def run(workdir, name, *extra):
-    # The 8-scene set the tolerances below were measured on: over 3 AdamW steps (sign-like updates) the cosine
-    # depends on which samples the 3 batches hold (0.879 for one head on the 23-scene demo set's first batches).
+def gradients(policy) -> dict[str, torch.Tensor]:
+    return {n: p.grad.clone() for n, p in policy.named_parameters() if p.requires_grad}
+
+
+def ddp_rank(rank: int, out: str) -> None:
+    dist.init_process_group("gloo", init_method=f"file://{out}/pg", rank=rank, world_size=WORLD)
+    torch.set_num_threads(1)
+    fixed_draws(pytest.MonkeyPatch(), slice(rank * HALF, (rank + 1) * HALF))  # ends with the process
+    policy, stage = build()
+    batch = halves(policy)[rank]
+    ddp = DistributedDataParallel(policy)  # held: its reducer all-reduces in backward
+    loss = ddp(batch, stage.active)[0]
+    loss.backward()
+    grads = gradients(policy)
+    mean = loss.detach().clone()
+    dist.all_reduce(mean)
+    other = [None] * WORLD
+    dist.all_gather_object(other, grads)
+    if rank == 0:
+        torch.save({"loss": float(mean) / WORLD, "grads": other}, f"{out}/ddp.pt")
+    dist.destroy_process_group()
+
+
+def test_two_rank_ddp_gradients_equal_one_process_on_the_global_batch(tmp_path, monkeypatch):
+    mp.spawn(ddp_rank, args=(str(tmp_path),), nprocs=WORLD, join=True)
+    got = torch.load(tmp_path / "ddp.pt", weights_only=True)
+    fixed_draws(monkeypatch)
+    policy, stage = build()
+    loss = policy(whole(policy), stage.active)[0]
+    loss.backward()
+    want = gradients(policy)
+    assert got["loss"] == pytest.approx(float(loss), rel=1e-6)
+    assert_same(got["grads"][1], got["grads"][0], exact=True)  # DDP leaves every rank the same gradient
+    assert_same(got["grads"][0], want)
+
+
+def test_lightning_ddp_fit_on_two_ranks(workdir):
     cmd = [sys.executable, "-m", "vlga.cli", "fit", "--config", "configs/geometry_stage.yaml",
-           *fast("--trainer.limit_train_batches", "3", "--trainer.limit_val_batches", "0"),
-           "--data.synth", "{num_scenes: 8}",
-           "--trainer.accelerator", "cpu", "--trainer.logger.init_args.save_dir", name, *extra]
+           *fast("--trainer.limit_train_batches", "2", "--trainer.limit_val_batches", "0"),
+           "--data.batch_size", "2", "--trainer.devices", "2", "--trainer.strategy", "ddp",
+           "--trainer.accelerator", "cpu", "--trainer.logger.init_args.save_dir", "ddp"]
     proc = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    if "--trainer.devices" in extra:
-        assert "MEMBER: 2/2" in proc.stderr + proc.stdout  # both ranks joined the gloo group
-    (ckpt,) = workdir.glob(f"{name}/geometry_stage/version_0/checkpoints/last.ckpt")
-    return torch.load(ckpt, map_location="cpu", weights_only=True)["state_dict"]
-
-
-def test_two_process_ddp_matches_single_process(workdir):
-    single = run(workdir, "single", "--data.batch_size", "4")
-    ddp = run(workdir, "ddp", "--data.batch_size", "2", "--trainer.devices", "2", "--trainer.strategy", "ddp")
-    start = {k: v.detach() for k, v in build_cli(["--config", "configs/geometry_stage.yaml"], run=False).model.state_dict().items()}
-    changed = [k for k in single if not torch.equal(single[k], start[k])]
-    # Integer buffers (step counters) count the same optimizer steps in both runs.
-    for k in (k for k in changed if not single[k].is_floating_point()):
-        assert torch.equal(ddp[k], single[k]), f"{k}: {ddp[k]} under DDP, {single[k]} in one process"
-    trained = [k for k in changed if single[k].is_floating_point()]
-    assert trained, "the single-process run did not train"
-    # Per-rank means of the masked pointmap loss differ slightly from one global mean; Adam then takes
-    # steps of the same size in nearly the same direction, so the weights agree closely but not bitwise.
-    for k in trained:
-        step_single = single[k] - start[k]
-        step_ddp = ddp[k] - start[k]
-        cos = torch.nn.functional.cosine_similarity(step_single.flatten(), step_ddp.flatten(), dim=0)
-        assert cos > 0.9, f"{k}: DDP update direction differs (cos {cos:.3f})"
-        torch.testing.assert_close(step_ddp.norm(), step_single.norm(), rtol=0.2, atol=1e-6)
+    assert "MEMBER: 2/2" in proc.stderr + proc.stdout  # both ranks joined the gloo group
+    (ckpt,) = workdir.glob("ddp/geometry_stage/version_0/checkpoints/last.ckpt")
+    state = torch.load(ckpt, map_location="cpu", weights_only=True)
+    assert state["global_step"] == 2
