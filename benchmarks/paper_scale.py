@@ -20,7 +20,9 @@ prefix + 10 Euler steps):
 - the memory model per GPU (weights: frozen bf16, trainable fp32; fp32 grads, AdamW m and v, EMA copy)
   for a sharding plan (:class:`ShardingPlan`: DDP, FSDP as one unit, FSDP per layer, and the shipped FSDP2
   plan of :mod:`vlga.sharding`) and the verdict for the plan each config ships: peak GB per GPU, the largest
-  micro-batch under 80 GB, step time at 40 % MFU of 989 TFLOP/s.
+  micro-batch under 80 GB, step time at 40 % MFU of 989 TFLOP/s;
+- host RAM per rank to resume the joint stage: the checkpoint's fp32 weights, AdamW m, v and EMA, whole on
+  every rank from one ``.ckpt``, one shard per rank from ShardedStrategy's DCP directory.
 
 A weightless build tokenizes with the generated demo tokenizer, whose prompt has about 707 text tokens;
 Qwen's would have about 680 (2,588 characters of system and user prompt at ~4.3 characters per token, digits
@@ -327,6 +329,13 @@ def max_micro_batch(params: dict[str, list[int]], plan: ShardingPlan, activation
     return max(0, int((GPU_GB * GB - fixed) // max(activation_bytes, 1)))
 
 
+def resume_host_bytes(params: dict[str, list[int]], world: int) -> float:
+    """Host bytes one rank reads to resume: the checkpoint's trained weights, AdamW m and v and the EMA, fp32
+    (frozen weights are reloaded from their own files, not the checkpoint). ``world`` 1: a whole-tensor
+    ``.ckpt`` that every rank reads (DDP); ``world`` N: ShardedStrategy's DCP directory, one shard per rank."""
+    return 16 * sum(t for t, _ in params.values()) / world
+
+
 def seconds_at_mfu(flops: float) -> float:
     return flops / (MFU * PEAK_FLOPS)
 
@@ -393,6 +402,9 @@ def run_model(model: str, image_hw: tuple[int, int], text_tokens: int) -> dict[s
               f"({'fits' if peak <= GPU_GB else 'does NOT fit'} 80 GB); "
               f"largest micro-batch under 80 GB: {fits}; "
               f"step {seconds_at_mfu(totals[stage_name]) * 1e3:.0f} ms per sample at 40 % MFU of 989 TFLOP/s")
+    whole_gb, shard_gb = (resume_host_bytes(params_joint, w) / GB for w in (1, NUM_GPUS))
+    print(f"VERDICT {model} resume, joint stage: host RAM per rank {whole_gb:.1f} GB reading one whole-tensor .ckpt, "
+          f"{shard_gb:.1f} GB reading ShardedStrategy's per-rank shards (x{NUM_GPUS}; weights, AdamW, EMA in fp32)")
     print(f"VERDICT {model} plan(): {totals['plan'] / 1e12:.2f} TFLOP, "
           f"{seconds_at_mfu(totals['plan']) * 1e3:.1f} ms at 40 % MFU (cached prefix + 10 Euler steps)")
     joint_params, joint_m = results["joint"]
@@ -401,6 +413,7 @@ def run_model(model: str, image_hw: tuple[int, int], text_tokens: int) -> dict[s
         "joint_peak_gb": peak_gb(joint_params, shipped, joint_m.activation_bytes, 1, splits["joint"]),
         "max_microbatch_80gb": max_micro_batch(joint_params, shipped, joint_m.activation_bytes, splits["joint"]),
         "plan_ms_pred": seconds_at_mfu(totals["plan"]) * 1e3,
+        "resume_host_gb_whole": whole_gb, "resume_host_gb_sharded": shard_gb,
     })
     return out
 
@@ -417,7 +430,7 @@ def main() -> None:
     fields = []
     for m, values in found.items():
         for k, v in values.items():
-            if m != "base" and k not in ("u_params", "joint_peak_gb"):
+            if m != "base" and k not in ("u_params", "joint_peak_gb", "resume_host_gb_whole", "resume_host_gb_sharded"):
                 continue
             fields.append(f"{m}_{k}={v:.2f}" if isinstance(v, float) else f"{m}_{k}={v}")
     print("RESULT " + " ".join(fields))

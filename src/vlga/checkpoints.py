@@ -1,5 +1,6 @@
-"""Policy weights in and out: Lightning ``.ckpt`` (resume) and safetensors (export), read and checked by
-:mod:`vlga.weights`. Nothing is ever unpickled."""
+"""Policy weights in and out: Lightning ``.ckpt`` (resume; a sharded run's is a directory,
+:mod:`vlga.sharded_checkpoint`) and safetensors (export), read and checked by :mod:`vlga.weights`. Nothing
+is ever unpickled."""
 
 from __future__ import annotations
 
@@ -13,13 +14,15 @@ from vlga import weights
 from vlga.atomic import atomic_write_bytes
 from vlga.config import from_dict
 from vlga.policy import EXPERTS_PREFIX, PolicyConfig, VLGAPolicy, load_policy_config
+from vlga.sharded_checkpoint import is_sharded_checkpoint, read_whole
 from vlga.weights import CheckpointError
 
 
 def latest_checkpoint(path: str | Path) -> Path:
-    """``path`` itself if a file; for a run directory the newest ``last.ckpt`` (or any ``.ckpt``) under it."""
+    """``path`` itself if a file or a sharded run's checkpoint directory; for a run directory the newest
+    ``last.ckpt`` (or any ``.ckpt``, either kind) under it."""
     path = Path(path)
-    if path.is_file():
+    if path.is_file() or is_sharded_checkpoint(path):
         return path
     if not path.is_dir():
         raise CheckpointError(f"{path}: no such checkpoint file or run directory")
@@ -57,7 +60,7 @@ class Checkpoint:
     @staticmethod
     def read(path: str | Path, prefer_ema: bool = True) -> Checkpoint:
         path = latest_checkpoint(path)
-        raw = weights.read_file(path)
+        raw = read_whole(path) if is_sharded_checkpoint(path) else weights.read_file(path)
         if path.suffix == ".safetensors":
             return Checkpoint(path, raw, {})
         if not isinstance(raw, dict) or "state_dict" not in raw:

@@ -118,6 +118,7 @@ def build_cli(args: list[str], run: bool = True):
     from vlga import weights
     from vlga.checkpoints import latest_checkpoint
     from vlga.data.sample_datamodule import SampleDataModule
+    from vlga.sharded_checkpoint import META, is_sharded_checkpoint
     from vlga.training.checkpointing import AtomicCheckpointIO, RunConfigSave
     from vlga.training.module import VLGAModule
     from vlga.weights import CheckpointError
@@ -131,8 +132,8 @@ def build_cli(args: list[str], run: bool = True):
             # vlga.weights first, so a truncated file or a pickle payload is one line, not a traceback.
             sub = self.config.get("subcommand")
             path = self.config[sub].get("ckpt_path") if sub else None
-            if path and path != "last":
-                weights.read_file(path)
+            if path and path != "last":  # a sharded run's checkpoint directory: its non-tensor part
+                weights.read_file(Path(path) / META if is_sharded_checkpoint(path) else path)
             # Lightning would lay the checkpoint's model arguments over the command line, silently dropping
             # e.g. --model.report_dir; with a --config, the config and flags are what runs (as for `last`, and a
             # checkpoint of another model is refused when its weights load).

@@ -31,11 +31,14 @@ def gathered(shadow: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
 
 
 def placed(state: Mapping[str, torch.Tensor], params: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """Whole tensors from a checkpoint placed as their parameters are: this rank's shard under FSDP2."""
+    """Whole tensors from a checkpoint placed as their parameters are: this rank's shard under FSDP2 (a sharded
+    checkpoint's shards, already DTensors, as they are)."""
     out = {}
     for n, t in state.items():
         p = params[n]
-        if isinstance(p, DTensor):
+        if isinstance(t, DTensor):
+            out[n] = t
+        elif isinstance(p, DTensor):
             out[n] = distribute_tensor(t.to(p.dtype), p.device_mesh, p.placements)
         else:
             out[n] = t.to(p.device).clone()

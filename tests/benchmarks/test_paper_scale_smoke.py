@@ -20,7 +20,7 @@ def test_paper_scale_prints_verdicts_and_result_on_the_tiny_model():
     lines = proc.stdout.splitlines()
     assert any(line.startswith("SDPA check:") for line in lines)
     verdicts = [line for line in lines if line.startswith("VERDICT tiny")]
-    assert len(verdicts) == 3 and all("GB per GPU" in v for v in verdicts[:2])
+    assert len(verdicts) == 4 and all("GB per GPU" in v for v in verdicts[:2]) and "host RAM per rank" in verdicts[2]
     result = dict(field.split("=") for field in lines[-1].removeprefix("RESULT ").split())
     u = VLGAPolicy(load_policy_config(BENCHMARKS.parent / "configs/model/tiny.yaml")).experts["understanding"]
     assert int(result["tiny_u_params"]) == sum(p.numel() for p in u.parameters())

@@ -12,7 +12,6 @@ resumed sharded run repeats the uninterrupted one's sums in the same order, so t
 
 from __future__ import annotations
 
-import io
 import sys
 from pathlib import Path
 
@@ -20,12 +19,11 @@ import pytest
 import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
-from torch.distributed.checkpoint.state_dict import (StateDictOptions, get_model_state_dict,
-                                                     get_optimizer_state_dict, set_model_state_dict,
-                                                     set_optimizer_state_dict)
+from torch.distributed.checkpoint.state_dict import (get_model_state_dict, get_optimizer_state_dict,
+                                                     set_model_state_dict, set_optimizer_state_dict)
 
 # No Lightning import in this file: each spawned rank imports it, and Lightning alone takes 15 s to import.
-from vlga import ema
+from vlga import ema, sharded_checkpoint
 from vlga.checkpoints import Checkpoint, inference_state_dict, load_weights
 from vlga.data.random_batch import random_batch
 from vlga.nn.flow_matching import interpolate
@@ -35,7 +33,6 @@ from vlga.training.stage import Stage
 
 TINY = Path(__file__).parents[2] / "configs" / "model" / "tiny.yaml"
 WORLD, HALF, SEED, MOMENTUM = 2, 2, 0, 0.3
-FULL = StateDictOptions(full_state_dict=True, cpu_offload=True)
 
 
 def build() -> tuple[VLGAPolicy, Stage]:
@@ -119,20 +116,25 @@ class Run:
             mean /= dist.get_world_size()
         return float(mean)
 
-    def checkpoint(self) -> dict:
-        """What the strategy writes (whole tensors), read back as from disk: nothing aliases the live state."""
-        ckpt = {"state_dict": get_model_state_dict(self.policy, options=FULL),
-                "optimizer": get_optimizer_state_dict(self.policy, self.opt, options=FULL),
-                "step": self.step_count, "vlga_ema": ema.gathered(self.shadow)}
-        return from_disk(ckpt)
+    def tensors(self) -> dict:
+        """What ShardedStrategy checkpoints: this rank's shards of the weights, AdamW's state and the EMA."""
+        return {"state_dict": {f"policy.{k}": v for k, v in get_model_state_dict(self.policy).items()},
+                "optimizer_0": get_optimizer_state_dict(self.policy, self.opt), "vlga_ema": dict(self.shadow)}
 
-    def restore(self, ckpt: dict) -> None:
-        ckpt = from_disk(ckpt)  # loading distributes the dict's tensors in place
-        load = StateDictOptions(full_state_dict=True, broadcast_from_rank0=True)
-        set_model_state_dict(self.policy, ckpt["state_dict"], options=load)
-        set_optimizer_state_dict(self.policy, self.opt, ckpt["optimizer"], options=load)
-        self.step_count = ckpt["step"]
-        self.shadow = ema.placed(ckpt["vlga_ema"], dict(self.policy.experts.named_parameters()))
+    def checkpoint(self, path: Path) -> None:
+        sharded_checkpoint.save(path, self.tensors(), {"step": self.step_count}, dist.get_rank() == 0,
+                                dist.barrier, lambda meta, file: torch.save(meta, file))
+
+    def restore(self, path: Path) -> dict:
+        """Load ``path`` as ShardedStrategy does; returns what was read (this rank's shards)."""
+        state = self.tensors()
+        state["vlga_ema"] = {n: torch.empty_like(t) for n, t in self.shadow.items()}
+        sharded_checkpoint.load_into(path, state)
+        set_model_state_dict(self.policy, {k.removeprefix("policy."): v for k, v in state["state_dict"].items()})
+        set_optimizer_state_dict(self.policy, self.opt, state["optimizer_0"])
+        self.shadow = state["vlga_ema"]
+        self.step_count = torch.load(path / sharded_checkpoint.META, weights_only=True)["step"]
+        return state
 
     def state(self) -> dict[str, dict[str, torch.Tensor]]:
         trained = {n: ema.full(p.detach()).clone() for n, p in self.policy.named_parameters() if p.requires_grad}
@@ -155,13 +157,6 @@ def all_rows(t: torch.Tensor) -> torch.Tensor:
     return torch.cat(parts)
 
 
-def from_disk(obj):
-    buffer = io.BytesIO()
-    torch.save(obj, buffer)
-    buffer.seek(0)
-    return torch.load(buffer, weights_only=True)
-
-
 def sharded(rank: int, out: str) -> None:
     dist.init_process_group("gloo", init_method=f"file://{out}/pg", rank=rank, world_size=WORLD)
     torch.set_num_threads(1)
@@ -173,10 +168,16 @@ def sharded(rank: int, out: str) -> None:
     # Planning first, as `vlga test` / `vlga predict` do in a fresh process (the root unit not yet initialised).
     plans = {source: all_rows(planned(policy, batch, source)) for source in ("gt", "predicted")}
     result = {"plans": plans}
-    result |= {"loss": run.step(batch), "after_1": run.state(), "checkpoint": run.checkpoint()}
+    result |= {"loss": run.step(batch), "after_1": run.state()}
+    run.checkpoint(Path(out) / "last.ckpt")
     result["loss_2"], result["after_2"] = run.step(batch), run.state()
     resumed = Run(shard_policy(build()[0], mesh), stage, draws)
-    resumed.restore(result["checkpoint"])
+    read = resumed.restore(Path(out) / "last.ckpt")
+    # What this rank read of the trained weights, AdamW's moments and the EMA: its own shards, not whole tensors.
+    shards = [(read["state_dict"][f"policy.{n}"], p) for n, p in resumed.policy.named_parameters() if p.requires_grad]
+    shards += [(read["vlga_ema"][n], p) for n, p in resumed.policy.experts.named_parameters() if p.requires_grad]
+    shards += [(s["exp_avg"], resumed.policy.get_parameter(n)) for n, s in read["optimizer_0"]["state"].items()]
+    result["read_rows"] = [(t.to_local().shape[0], p.shape[0]) for t, p in shards]
     result["resumed_loss_2"], result["resumed_2"] = resumed.step(batch), resumed.state()
     if rank == 0:
         torch.save(result, f"{out}/sharded.pt")
@@ -188,6 +189,7 @@ def runs(tmp_path_factory):
     out = tmp_path_factory.mktemp("fsdp")
     mp.spawn(sharded, args=(str(out),), nprocs=WORLD, join=True)
     got = torch.load(out / "sharded.pt", weights_only=True)
+    got["checkpoint"] = out / "last.ckpt"
     with pytest.MonkeyPatch.context() as patch:
         draws = fixed_draws(patch)
         policy, stage = build()
@@ -221,6 +223,15 @@ def test_sharded_plans_equal_one_process_on_the_global_batch(runs):
         torch.testing.assert_close(got["plans"][source], plan, rtol=1e-5, atol=1e-5, msg=source)
 
 
+def test_sharded_checkpoint_is_per_rank_files_each_rank_reads_its_shards(runs):
+    got, _ = runs
+    files = sorted(p.name for p in got["checkpoint"].iterdir())
+    assert files == [".metadata", "__0_0.distcp", "__1_0.distcp", sharded_checkpoint.META]
+    # Rank 0's reads of every trained weight, its AdamW moment and EMA: its first half of the rows (FSDP2's dim-0
+    # shard), as DTensor shards; DCP reads a rank's byte ranges of the files and nothing else.
+    assert got["read_rows"] and all(local == -(-full // WORLD) < full for local, full in got["read_rows"])
+
+
 def test_resume_under_sharding_continues_as_the_uninterrupted_run(runs):
     got, _ = runs
     assert got["resumed_loss_2"] == got["loss_2"]
@@ -228,11 +239,12 @@ def test_resume_under_sharding_continues_as_the_uninterrupted_run(runs):
         assert_same(got["resumed_2"][part], got["after_2"][part], exact=True)
 
 
-def test_export_of_a_sharded_checkpoint_holds_the_runs_averaged_weights(runs, tmp_path):
-    # What `vlga export` does with a run's last.ckpt: a fresh single-process policy loads it (EMA weights). The
-    # expectation comes from the ranks' shadows gathered whole by DTensor.full_tensor, not the state-dict API.
+def test_export_of_a_sharded_checkpoint_holds_the_runs_averaged_weights(runs):
+    # What `vlga export` does with a sharded run's last.ckpt directory: one process, no process group, loads it
+    # (EMA weights); the expectation is the ranks' shadows gathered whole by DTensor.full_tensor.
     got, _ = runs
-    exported = export_of(got["checkpoint"], tmp_path / "sharded.ckpt")
+    exported, _ = build()
+    load_weights(exported, Checkpoint.read(got["checkpoint"]))
     policy, _ = build()
     with torch.no_grad():
         for name, p in policy.experts.named_parameters():
@@ -240,12 +252,4 @@ def test_export_of_a_sharded_checkpoint_holds_the_runs_averaged_weights(runs, tm
                 p.copy_(got["after_1"]["ema"][name])
     want = inference_state_dict(policy)
     assert any(f"mot.experts.{n}" in want for n in got["after_1"]["ema"])  # the export holds averaged weights
-    assert_same(exported, want, exact=True)
-
-
-def export_of(ckpt: dict, path: Path) -> dict[str, torch.Tensor]:
-    torch.save({"state_dict": {f"policy.{k}": v for k, v in ckpt["state_dict"].items()},
-                "vlga_ema": ckpt["vlga_ema"]}, path)
-    policy, _ = build()
-    load_weights(policy, Checkpoint.read(path))
-    return inference_state_dict(policy)
+    assert_same(inference_state_dict(exported), want, exact=True)

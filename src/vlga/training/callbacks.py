@@ -7,6 +7,7 @@ import torch
 from lightning.pytorch.callbacks import Callback
 
 from vlga import ema
+from vlga.training.strategy import ShardedStrategy
 
 
 def expert_parameters(pl_module: pl.LightningModule):
@@ -22,7 +23,7 @@ class EMA(Callback):
     backbone (16 GB at 8B); this keeps one shadow tensor per trainable parameter. The momentum ramps linearly
     from 1 (copy) to ``momentum`` over ``warmup_steps`` optimizer steps (paper: 2e-4, 2000). Validation, test
     and export use the averaged weights. Under sharding (FSDP2) each shadow is a shard like its parameter and
-    is gathered whole into checkpoints, so a checkpoint's EMA does not depend on the strategy that wrote it.
+    is gathered whole into whole-tensor checkpoints, and written shard by shard into a sharded strategy's.
     """
 
     def __init__(self, momentum: float = 2e-4, warmup_steps: int = 2000):
@@ -52,6 +53,8 @@ class EMA(Callback):
         if not shadow:
             return
         params = dict(expert_parameters(pl_module))
+        if self._backup is None and shadow is not self.shadow:  # a checkpoint's, placed as the parameters are
+            shadow = ema.placed(shadow, params)
         with torch.no_grad():
             if self._backup is None:
                 self._backup = {n: params[n].detach().clone() for n in shadow}
@@ -82,8 +85,9 @@ class EMA(Callback):
         self._swap(pl_module)
 
     def on_save_checkpoint(self, trainer, pl_module, checkpoint):
-        if self.shadow is not None:
-            checkpoint["vlga_ema"] = ema.gathered(self.shadow)
+        if self.shadow is not None:  # a sharded strategy writes each rank's shards, the others whole tensors
+            sharded = isinstance(trainer.strategy, ShardedStrategy)
+            checkpoint["vlga_ema"] = dict(self.shadow) if sharded else ema.gathered(self.shadow)
 
     def state_dict(self):
         return {"last_step": self._last_step}

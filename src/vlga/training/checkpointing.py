@@ -18,6 +18,7 @@ from lightning.pytorch.cli import SaveConfigCallback
 
 from vlga import weights
 from vlga.atomic import atomic_write
+from vlga.sharded_checkpoint import is_sharded_checkpoint, read_whole
 
 #: Exit status of a run stopped by SIGTERM after saving (128 + the signal number, as a shell reports it).
 SIGTERM_EXIT = 143
@@ -38,7 +39,8 @@ def counted_steps(trainer) -> int:
 class AtomicCheckpointIO(TorchCheckpointIO):
     """``torch.save`` into a synced temporary file renamed onto the target, so a write that fails midway (a
     full disk, a kill) leaves the previous ``last.ckpt`` as it was; reads are ``weights_only`` through
-    :func:`vlga.weights.read_file` (nothing is unpickled; a bad file is one CheckpointError line)."""
+    :func:`vlga.weights.read_file` (nothing is unpickled; a bad file is one CheckpointError line); a sharded
+    run's checkpoint directory (:mod:`vlga.sharded_checkpoint`) reads as its weights, EMA and metadata."""
 
     def save_checkpoint(self, checkpoint: dict[str, Any], path, storage_options: Any | None = None) -> None:
         if storage_options is not None:
@@ -49,6 +51,8 @@ class AtomicCheckpointIO(TorchCheckpointIO):
         if weights_only is False:
             raise weights.CheckpointError(f"{path}: vlga loads checkpoints weights-only; weights_only=False "
                                           f"is not supported")
+        if is_sharded_checkpoint(path):  # a sharded run's, read whole on one process (evaluation: no optimizer)
+            return read_whole(path)
         state = weights.read_file(path)
         if not isinstance(state, dict):
             raise weights.CheckpointError(f"{path}: not a Lightning checkpoint (a {type(state).__name__})")
