@@ -23,8 +23,11 @@ import torch
 import torch.distributed.checkpoint as dcp
 from torch.distributed.checkpoint import DefaultLoadPlanner, FileSystemReader
 from torch.distributed.checkpoint._traverse import set_element  # private: what DCP's own planner calls here
+from torch.distributed.checkpoint.api import CheckpointException
 from torch.distributed.checkpoint.metadata import TensorStorageMetadata
 from torch.distributed.checkpoint.planner import ReadItem
+
+from vlga.weights import CheckpointError
 
 #: The non-tensor part of a sharded checkpoint, written by rank 0.
 META = "meta.pt"
@@ -82,7 +85,7 @@ def save(path: str | Path, tensors: Mapping[str, Any], meta: Mapping[str, Any], 
 def load_into(path: str | Path, state: dict[str, Any]) -> None:
     """Read the saved values of ``state``'s entries into them in place: for a DTensor, only the rank's own
     shard is read. Every rank calls it (a collective)."""
-    dcp.load(state, checkpoint_id=str(path), planner=WeightsOnlyLoadPlanner())
+    _read(path, state, no_dist=False)
 
 
 def read_whole(path: str | Path, tops: tuple[str, ...] = ("state_dict", "vlga_ema")) -> dict[str, Any]:
@@ -93,5 +96,15 @@ def read_whole(path: str | Path, tops: tuple[str, ...] = ("state_dict", "vlga_em
     state = {top: {name: torch.empty(shape, dtype=dtype) for name, (shape, dtype) in tensor_infos(path, top).items()}
              for top in tops}
     state = {top: part for top, part in state.items() if part}
-    dcp.load(state, checkpoint_id=str(path), planner=WeightsOnlyLoadPlanner(), no_dist=True)
+    _read(path, state, no_dist=True)
     return {**out, **state}
+
+
+def _read(path: Path, state: dict[str, Any], no_dist: bool) -> None:
+    try:
+        dcp.load(state, checkpoint_id=str(path), planner=WeightsOnlyLoadPlanner(), no_dist=no_dist)
+    except (Exception, CheckpointException) as err:  # DCP's (no Exception) wraps each rank's own failure
+        failures = list(err.failures.values()) if isinstance(err, CheckpointException) else []
+        cause = failures[0][0] if failures else err
+        line = (str(cause).strip().splitlines() or [type(cause).__name__])[0]
+        raise CheckpointError(f"{path}: not a readable sharded checkpoint ({type(cause).__name__}: {line})") from err
