@@ -5,6 +5,7 @@ from __future__ import annotations
 import lightning.pytorch as pl
 import torch
 from lightning.pytorch.callbacks import Callback
+from torch.distributed.fsdp import FSDPModule
 
 from vlga import ema
 from vlga.training.strategy import ShardedStrategy
@@ -52,6 +53,8 @@ class EMA(Callback):
         shadow = self.shadow if self.shadow is not None else getattr(pl_module, "loaded_ema", None)
         if not shadow:
             return
+        if isinstance(pl_module.policy, FSDPModule):  # FSDP2 leaves its root unit gathered after a forward
+            pl_module.policy.reshard()
         params = dict(expert_parameters(pl_module))
         if self._backup is None and shadow is not self.shadow:  # a checkpoint's, placed as the parameters are
             shadow = ema.placed(shadow, params)
