@@ -17,7 +17,7 @@ import torch.distributed as dist
 import torch.multiprocessing as mp
 from torch.nn.parallel import DistributedDataParallel
 
-from conftest import fast
+# No conftest import: a spawned rank imports this file, and there `conftest` may name tests/conftest.py.
 from test_sharding import HALF, WORLD, assert_same, build, fixed_draws, halves, whole
 
 
@@ -59,7 +59,8 @@ def test_two_rank_ddp_gradients_equal_one_process_on_the_global_batch(tmp_path, 
 
 def test_lightning_ddp_fit_on_two_ranks(workdir):
     cmd = [sys.executable, "-m", "vlga.cli", "fit", "--config", "configs/geometry_stage.yaml",
-           *fast("--trainer.limit_train_batches", "2", "--trainer.limit_val_batches", "0"),
+           "--trainer.max_epochs", "1", "--trainer.limit_train_batches", "2", "--trainer.limit_val_batches", "0",
+           "--trainer.enable_progress_bar", "false", "--trainer.enable_model_summary", "false",
            "--data.batch_size", "2", "--trainer.devices", "2", "--trainer.strategy", "ddp",
            "--trainer.accelerator", "cpu", "--trainer.logger.init_args.save_dir", "ddp"]
     proc = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=600)
