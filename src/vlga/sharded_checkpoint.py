@@ -62,7 +62,9 @@ def save(path: str | Path, tensors: Mapping[str, Any], meta: Mapping[str, Any], 
          barrier: Callable[[], None], write_meta: Callable[[Mapping[str, Any], Path], None]) -> None:
     """Every rank writes its shards of ``tensors`` (DTensors: the local shard; plain tensors: rank 0's copy)
     into a staging directory; rank 0 writes ``meta`` there (``write_meta(meta, file)``) and renames it onto
-    ``path``. A kill before the rename leaves the previous checkpoint at ``path`` as it was."""
+    ``path``. A kill while the shards are written leaves the previous checkpoint at ``path`` as it was; one
+    between the two renames (the old directory aside, the new one in place) leaves it as ``.<name>.old``
+    (a directory cannot be replaced by one rename as a file can)."""
     path = Path(path)
     staging = path.with_name(f".{path.name}.partial")
     if is_rank_zero:
