@@ -17,7 +17,7 @@ from vlga.config import ConfigError
 from vlga.data.bench2drive import Bench2DriveDataset
 from vlga.data.bench2drive.synth import SynthRoute, write_synth_route
 from vlga.data.collate import collate_samples
-from vlga.experts.unidrivevla_action import HistoryStep
+from vlga.experts.action import HistoryStep
 
 # The look-alike control is asserted here; tests/closed_loop/test_control.py covers the real one.
 pytestmark = pytest.mark.usefixtures("without_carla")

@@ -23,7 +23,7 @@ from vlga.data.nuscenes_source import nuscenes_builder
 from vlga.data.sample import SampleConfig
 from vlga.data.tables import NuScenesTables
 from vlga.experts.understanding import UnderstandingConfig, UnderstandingExpert
-from vlga.experts.unidrivevla_action import ActionConfig, ActionExpert
+from vlga.experts.action import ActionConfig, ActionExpert
 from vlga.text.prompt import COMMAND_TEXT, USER_PROMPT
 
 VERSION = "v1.0-mini"

@@ -12,8 +12,8 @@ def test_builtins_are_discovered_from_metadata_without_import():
     names = {e.name: e for e in experts.available()}
     for builtin in ("understanding", "perception", "geometry", "action"):
         assert names[builtin].origin == "vlga"
-    assert names["action"].target == "vlga.experts.unidrivevla_action:ActionExpert"
-    assert names["perception"].target == "vlga.experts.unidrivevla_perception:PerceptionExpert"
+    assert names["action"].target == "vlga.experts.action:ActionExpert"
+    assert names["perception"].target == "vlga.experts.perception:PerceptionExpert"
     # One expert of each kind: the names UniDriveVLA's P and A had before are not registered beside them.
     assert not {"unidrivevla_perception", "unidrivevla_action"} & set(names)
 

@@ -22,7 +22,7 @@ import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
-from vlga.experts.unidrivevla_action import ActionExpert
+from vlga.experts.action import ActionExpert
 
 CONFIGS = Path(__file__).parents[2] / "configs"
 WORLD, STEPS = 2, 2

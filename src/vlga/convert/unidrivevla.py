@@ -45,7 +45,7 @@ from vlga.backbones.unidrivevla.checkpoint import (
 )
 from vlga.cli_args import ArgumentParser
 from vlga.experts import registry
-from vlga.experts.unidrivevla_action import ActionConfig
+from vlga.experts.action import ActionConfig
 from vlga.policy import ExpertSpec, load_policy_config
 from vlga.weights import CheckpointError
 

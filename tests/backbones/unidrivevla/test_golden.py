@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from vlga.config import from_dict
-from vlga.experts.unidrivevla_action import X_T, T
+from vlga.experts.action import X_T, T
 from vlga.experts.base import Stream
 from vlga.policy import PolicyConfig, VLGAPolicy
 

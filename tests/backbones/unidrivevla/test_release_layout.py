@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from vlga.convert.unidrivevla import expected_tensors, plan_conversion
-from vlga.experts.unidrivevla_action import ActionConfig
+from vlga.experts.action import ActionConfig
 
 DATA = Path(__file__).parent / "data"
 CONFIGS = Path(__file__).parents[3] / "configs" / "model"

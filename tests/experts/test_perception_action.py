@@ -9,8 +9,8 @@ from toy import toy
 
 from vlga.config import ConfigError, from_dict
 from vlga.experts import build
-from vlga.experts.unidrivevla_action import X_T, ActionConfig, ActionExpert, T
-from vlga.experts.unidrivevla_perception import PerceptionConfig, PerceptionExpert
+from vlga.experts.action import X_T, ActionConfig, ActionExpert, T
+from vlga.experts.perception import PerceptionConfig, PerceptionExpert
 from vlga.mot import MoT
 
 
