@@ -22,6 +22,8 @@ TOOLS: dict[str, str] = {
     "drive": "vlga.sim.drive:main",
     "ablate": "vlga.cli:ablate_main",
 }
+#: Short flags of the Lightning subcommands -> the config keys they set (`vlga test --draws 3`).
+ALIASES = {"test": {"--draws": "--model.eval_draws"}}
 USAGE = f"usage: vlga {{{','.join(LIGHTNING + tuple(TOOLS))}}} ... (vlga COMMAND --help for details)"
 
 
@@ -73,6 +75,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if command in TOOLS:
             return int(_tool(TOOLS[command])(argv[1:]) or 0)
+        aliases = ALIASES.get(command, {})
+        argv = [aliases.get(a, a) for a in argv]
         check_configs(argv[1:])
         build_cli(argv)
         return 0

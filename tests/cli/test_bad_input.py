@@ -335,6 +335,11 @@ def test_pickle_payload_is_refused_and_never_runs(workdir, capsys, evil, command
     assert not (workdir / "x.safetensors").exists()
 
 
+def test_test_with_no_draws(workdir, capsys):
+    # `--draws K` is `--model.eval_draws K`: K keyed plans per sample.
+    fails(capsys, ["test", *GEOMETRY, "--draws", "0"], "model.eval_draws: must be at least 1, got 0")
+
+
 def test_resume_from_missing_checkpoint(workdir, capsys):
     fails(capsys, ["fit", *GEOMETRY, "--ckpt_path", "runs/nope.ckpt", *FAST], "nope.ckpt")
 
