@@ -9,7 +9,7 @@ checkpoint: {every_n_train_steps: 200}   # last.ckpt every 200 steps, at epoch e
 trainer:
   accelerator: gpu
   devices: 8
-  # FSDP2, one unit per expert block of each MoT layer, frozen rest replicated (vlga.sharding); whole-tensor last.ckpt
+  # FSDP2, one unit per expert block of each MoT layer, frozen rest replicated (vlga.sharding); last.ckpt a directory of per-rank shards
   strategy: {class_path: vlga.training.strategy.ShardedStrategy}
   precision: bf16-mixed
   max_epochs: 10

@@ -10,8 +10,9 @@ prefix phase to the trained phase, i.e. every layer at once. All of layer i's bl
 only while its joint attention runs, which is the peak a per-layer unit has as well.
 
 Each trained part outside the layers that an expert calls as a module (projector, pointmap decoder, action
-tokens and head, final norms) is a unit of its own, so the 1 B-parameter pointmap decoder of VLGA-Large is
-not held gathered through the whole step. Frozen parameters outside the layers (vision tower, DVGT-2,
+tokens and head, final norms) is a unit of its own, gathered around its ``forward`` and the other methods it
+lists in ``forward_methods`` (A's tokens: the per-plan conditioning and the per-step action tokens), so the
+1 B-parameter pointmap decoder of VLGA-Large is not held gathered through the whole step. Frozen parameters outside the layers (vision tower, DVGT-2,
 perception front end) stay whole on every rank (``ignored_params``): no all-gather, no gradient, no optimizer
 state. What is left (parameters an expert holds itself, e.g. view embeddings) is in the root unit, whose
 forward is the policy's.
@@ -52,6 +53,8 @@ def shard_policy(policy: VLGAPolicy, mesh: DeviceMesh) -> VLGAPolicy:
         fully_shard(modules, mesh=mesh)
     for part in trained_parts(policy):
         fully_shard(part, mesh=mesh, ignored_params=replicated)
+        for method in getattr(part, "forward_methods", ()):  # e.g. A's per-plan and per-step token calls
+            register_fsdp_forward_method(part, method)
     fully_shard(policy, mesh=mesh, ignored_params=replicated)
     register_fsdp_forward_method(policy, "plan")
     return policy

@@ -8,6 +8,8 @@ baseline, joint from the geometry stage) and each configs/ablation/*.yaml on the
 steps each, so DDP's check of the first update's gradients runs at the third micro-batch. The joint stage is
 also stopped after one step and resumed from its step checkpoint, and must end bitwise where the straight run
 ends, drawing the same flow-matching noise; the two ranks and the two micro-batches of an update draw their own.
+The same pair then trains the joint stage under VLGA-Large's ShardedStrategy (a sharded step checkpoint, a
+resume from it) and runs `vlga test` on it sharded, which must score every sample as one process does.
 """
 
 from __future__ import annotations
@@ -31,6 +33,13 @@ PAPER = ["--trainer.accelerator", "cpu", "--trainer.devices", str(WORLD), "--tra
          "--trainer.precision", "bf16-mixed", "--trainer.accumulate_grad_batches", "2", "--data.batch_size", "1",
          "--checkpoint.every_n_train_steps", "1", "--trainer.limit_val_batches", "0",
          "--trainer.enable_progress_bar", "false", "--trainer.enable_model_summary", "false"]
+
+
+#: VLGA-Large's strategy (configs/nuscenes/*_large.yaml), as an overlay laid over PAPER's `ddp`.
+SHARDED = "trainer:\n  strategy: {class_path: vlga.training.strategy.ShardedStrategy}\n"
+#: `vlga test` of the sharded run on the first 4 val samples: 2 ranks x 2 batches of 1, or 4 batches on one.
+TEST = ["--config", "configs/joint_stage.yaml", "--trainer.logger.init_args.save_dir", "sharded",
+        "--trainer.accelerator", "cpu", "--data.batch_size", "1", "--trainer.enable_progress_bar", "false"]
 
 
 def stage_runs() -> list[tuple[str, list[str]]]:
@@ -77,11 +86,19 @@ def rank_main(rank: int, work: str) -> None:
     split = ["--config", "configs/joint_stage.yaml", "--trainer.logger.init_args.save_dir", "split"]
     fits += [("split", split, ["--trainer.max_steps", "1"]),
              ("resumed", split, ["--trainer.max_steps", str(STEPS), "--ckpt_path", "last"])]
+    sharded = ["--config", "configs/joint_stage.yaml", "--trainer.logger.init_args.save_dir", "sharded"]
+    fits += [("sharded", sharded, ["--trainer.max_steps", "1", "--config", "sharded.yaml"]),
+             ("sharded_resumed", sharded, ["--trainer.max_steps", str(STEPS), "--ckpt_path", "last",
+                                           "--config", "sharded.yaml"])]
     for name, configs, extra in fits:
         current[0], draws[name] = name, []
         code = main(["fit", *configs, *PAPER, *extra])
         if code != 0:
             raise AssertionError(f"rank {rank}: vlga fit of {name} exited with {code}")
+    code = main(["test", *TEST, "--trainer.devices", str(WORLD), "--trainer.limit_test_batches", "2",
+                 "--model.report_dir", "sharded_test", "--config", "sharded.yaml"])
+    if code != 0:
+        raise AssertionError(f"rank {rank}: vlga test under ShardedStrategy exited with {code}")
     Path(f"{work}/draws_rank{rank}.json").write_text(json.dumps(draws))
     dist.destroy_process_group()
 
@@ -93,8 +110,9 @@ def last_checkpoint(work: Path, save_dir: str, name: str) -> dict:
     return torch.load(path, map_location="cpu", weights_only=True)
 
 
-def test_every_shipped_config_trains_checkpoints_and_resumes_under_two_rank_ddp(tmp_path):
+def test_every_shipped_config_trains_checkpoints_and_resumes_under_two_rank_ddp(tmp_path, monkeypatch):
     shutil.copytree(CONFIGS, tmp_path / "configs")
+    (tmp_path / "sharded.yaml").write_text(SHARDED)
     mp.spawn(rank_main, args=(str(tmp_path),), nprocs=WORLD, join=True)
 
     for name, _ in stage_runs():  # a step checkpoint of the last update, with its EMA
@@ -117,3 +135,23 @@ def test_every_shipped_config_trains_checkpoints_and_resumes_under_two_rank_ddp(
     # Every (rank, step, micro-batch) of the straight run drew its own flow time and noise.
     every = [tuple(d) for r in range(WORLD) for d in draws[r]["joint_stage"]]
     assert len(set(every)) == len(every) == WORLD * 2 * STEPS
+
+    # ShardedStrategy: the resumed run's step checkpoint is a directory of per-rank shards, and `vlga test` on
+    # its two ranks scores each sample as one process scoring the same checkpoint does (noise keyed by sample).
+    shards = max((tmp_path / "sharded/joint_stage").glob("version_*/checkpoints/last.ckpt"),
+                 key=lambda p: int(p.parents[1].name.removeprefix("version_")))
+    assert shards.is_dir() and len(list(shards.glob("*.distcp"))) == WORLD
+    monkeypatch.chdir(tmp_path)
+    from vlga.cli import main
+
+    assert main(["test", *TEST, "--trainer.devices", "1", "--trainer.limit_test_batches", "4",
+                 "--model.report_dir", "single_test"]) == 0
+    sharded, single = (json.loads((tmp_path / d / "planning_samples.json").read_text())
+                       for d in ("sharded_test", "single_test"))
+    assert sorted(sharded["sample_token"]) == sorted(single["sample_token"]) and len(single["sample_token"]) == 4
+    rows = {t: i for i, t in enumerate(single["sample_token"])}
+    order = [rows[t] for t in sharded["sample_token"]]
+    for setting, errors in single["errors"]["policy"].items():
+        got = torch.tensor(sharded["errors"]["policy"][setting]["L2_m"])
+        want = torch.tensor(errors["L2_m"])[order]
+        torch.testing.assert_close(got, want, atol=1e-4, rtol=0)  # metres; fp32 all-gathers are exact

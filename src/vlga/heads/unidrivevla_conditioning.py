@@ -28,6 +28,10 @@ class ActionTokens(nn.Module):
     status: one-hot command ⊕ ego status; history: the flattened past waypoints; action k: MLP(cat(W x_t,k,
     sin/cos(t))), the time embedding over log-spaced periods from min_period to max_period."""
 
+    #: Methods besides ``forward`` that run this module's parameters: planning calls them once per plan and
+    #: once per step, so a sharding plan gathers the parameters around them as around ``forward``.
+    forward_methods = ("condition_tokens", "action_tokens")
+
     def __init__(self, hidden_size: int, status_in: int, history_in: int | None, min_period: float,
                  max_period: float):
         super().__init__()
