@@ -13,9 +13,9 @@ Each trained part outside the layers that an expert calls as a module (projector
 tokens and head, final norms) is a unit of its own, gathered around its ``forward`` and the other methods it
 lists in ``forward_methods`` (A's tokens: the per-plan conditioning and the per-step action tokens), so the
 1 B-parameter pointmap decoder of VLGA-Large is not held gathered through the whole step. Frozen parameters
-outside the layers (vision tower, DVGT-2, perception front end) stay whole on every rank (``ignored_params``):
-no all-gather, no gradient, no optimizer state. What is left (parameters an expert holds itself, e.g. view embeddings) is in the root unit, whose
-forward is the policy's.
+outside the layers (vision tower, DVGT-2, perception front end) stay whole on every rank
+(``ignored_params``): no all-gather, no gradient, no optimizer state. What is left (parameters an expert holds
+itself, e.g. view embeddings) is in the root unit, whose forward is the policy's.
 """
 
 from __future__ import annotations
