@@ -130,26 +130,45 @@ def test_losses_are_declared_finite_scalars_and_every_trainable_parameter_gets_a
     assert not starved, f"{name}: trainable parameters without a gradient: {starved[:5]} ({len(starved)} in all)"
 
 
-def test_generate_where_implemented_gives_finite_outputs(name):
-    expert = build_alone(name).eval()
+#: The registered experts that plan iteratively (override Expert.generate); the others decode in one pass.
+PLANNERS = sorted(n for n in NAMES if n in {e.name for e in experts.available()}
+                  and experts.get(n).generate is not Expert.generate)
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_generate_integrates_the_steps_it_runs_from_its_draw(planner):
+    expert = build_alone(planner).eval()
     g = torch.Generator().manual_seed(3)
     batch, upstream = expert.example_batch(2, g), expert.example_upstream(2, g)
-    mot = MoT({name: expert}, MoTConfig())
-    steps = []
+    mot = MoT({planner: expert}, MoTConfig())
 
-    def step(overrides):
-        steps.append(sorted(overrides))
-        merged = {**batch, **overrides}
-        stream = expert.embed(merged, upstream)
-        return expert.read(mot({name: stream}).hidden[name], stream, merged)
+    def generate(seed: int, field_scale: float):
+        """generate() from torch seed ``seed``, its steps' outputs scaled by ``field_scale`` -> (result, steps)."""
+        steps = []
 
-    with torch.no_grad():
-        generated = expert.generate(step, batch, upstream)
-    if generated is None:
-        assert not steps, f"{name}: generate() ran steps but returned None"
-        return
-    assert steps and generated and all(torch.is_tensor(v) and torch.isfinite(v).all() for v in generated.values())
-    assert all(v.shape[0] == 2 for v in generated.values())
+        def step(overrides):
+            steps.append(sorted(overrides))
+            merged = {**batch, **overrides}
+            stream = expert.embed(merged, upstream)
+            out = expert.read(mot({planner: stream}).hidden[planner], stream, merged)
+            return {k: field_scale * v for k, v in out.items()}
+
+        torch.manual_seed(seed)
+        with torch.no_grad():
+            return expert.generate(step, batch, upstream), steps
+
+    plan, steps = generate(0, 1.0)
+    assert steps and plan and all(torch.is_tensor(v) and torch.isfinite(v).all() and v.shape[0] == 2
+                                  for v in plan.values())
+    if hasattr(expert.config, "num_sample_steps"):
+        assert len(steps) == expert.config.num_sample_steps
+    again, _ = generate(0, 1.0)
+    other_draw, _ = generate(1, 1.0)
+    no_field, _ = generate(0, 0.0)
+    for key, value in plan.items():
+        assert torch.equal(again[key], value), f"{planner}: the same draw planned {key} differently"
+        assert not torch.allclose(other_draw[key], value), f"{planner}: {key} does not depend on the draw"
+        assert not torch.allclose(no_field[key], value), f"{planner}: {key} does not depend on the steps"
 
 
 def test_state_dict_round_trips_through_the_strict_loader(name, tmp_path):
