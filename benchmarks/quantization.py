@@ -27,7 +27,8 @@ import torch
 from vlga.checkpoints import load_policy
 from vlga.data.datamodule import NuScenesDataModule
 from vlga.metrics.evaluation import EvaluationBuilder
-from vlga.metrics.planning import PROTOCOLS, SETTING_OF_SOURCE
+from vlga.conventions.ego_status import PLANNER_SOURCES
+from vlga.metrics.planning import PROTOCOLS
 from vlga.nn.quantized import MODES, fp8_matmul_available
 from vlga.policy import VLGAPolicy, load_policy_config
 from vlga.quantization import quantize_frozen
@@ -38,7 +39,7 @@ def evaluate(policy: VLGAPolicy, batches: list[dict]) -> dict:
     builder = EvaluationBuilder()
     for batch in batches:
         builder.add_samples(batch["sample_token"], batch.get("scene_description"))
-        for source, setting in SETTING_OF_SOURCE.items():
+        for source, setting in PLANNER_SOURCES.items():
             builder.add("policy", setting, policy.plan(batch, ego_status_source=source)["trajectory"], batch)
     return builder.build().results("policy")
 
@@ -123,7 +124,7 @@ def main() -> None:
     ref = rows.get("none")
     result = []
     for mode in modes[1:]:
-        for source, setting in SETTING_OF_SOURCE.items() if ref else ():
+        for source, setting in PLANNER_SOURCES.items() if ref else ():
             tag = "ego" if source == "gt" else "noego"
             for protocol in PROTOCOLS:
                 got, base_m = rows[mode][setting][protocol], ref[setting][protocol]

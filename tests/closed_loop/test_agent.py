@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from vlga.backbones.unidrivevla.ego_status import ego_status_from_batch
+from vlga.conventions.ego_status import ego_status_from_batch
 from vlga.closed_loop import VLGAAgent, get_entry_point
 from vlga.closed_loop.control import VehicleControl
 from vlga.closed_loop.geo import GeoReference, compass_to_yaw, world_to_vlga

@@ -12,7 +12,8 @@ import torch
 
 from vlga.data.datamodule import NuScenesDataModule
 from vlga.metrics.evaluation import SampleErrors
-from vlga.metrics.planning import SETTING_OF_SOURCE, SETTINGS, planning_errors
+from vlga.conventions.ego_status import PLANNER_SOURCES
+from vlga.metrics.planning import SETTINGS, planning_errors
 from vlga.metrics.sampler_noise import keyed_noise, noise_key
 from vlga.policy import load_policy_config
 from vlga.training.module import VLGAModule
@@ -89,7 +90,7 @@ def _independent_metrics(module: VLGAModule, draw: int) -> dict:
             break
         batch = dm.on_after_batch_transfer(batch, 0)
         noise = keyed_noise(0, batch["sample_token"], draw)
-        for source, setting in SETTING_OF_SOURCE.items():
+        for source, setting in PLANNER_SOURCES.items():
             with torch.no_grad():
                 plan = policy.plan({**batch, "action_noise": noise}, ego_status_source=source)["trajectory"]
             errors[setting].append(planning_errors(plan.float(), batch["ego_fut_traj"], batch["ego_fut_mask"],

@@ -26,12 +26,13 @@ import yaml
 from vlga.closed_loop.pid import AIM_RULES, ControllerConfig
 from vlga.closed_loop.rigs import RIGS
 from vlga.config import ConfigError, from_dict
+from vlga.conventions.ego_status import AGENT_SOURCES
 from vlga.nn.quantized import MODES as QUANTIZE_MODES
 
 #: ``sensors``: measured speed / IMU fill the ego status. ``none`` / ``predicted``: the ego-status keys are
 #: zeroed so no measurement reaches the model (the open-loop "without ego status" protocol); the value is
-#: passed to the planner, which ignores the status or uses its own prediction.
-EGO_STATUS_SOURCES = ("sensors", "none", "predicted")
+#: passed to the planner, which plans on the zeros or on its own prediction (vlga.conventions.ego_status).
+EGO_STATUS_SOURCES = tuple(AGENT_SOURCES)
 DTYPES = ("bfloat16", "float32")
 #: Where the past waypoints come from: ``dead_reckoning`` from the speedometer and compass, which the harness
 #: does not perturb (`vlga.closed_loop.ego_history.DeadReckoning`; the default), or ``gnss`` fixes, which carry

@@ -8,11 +8,11 @@ import torch
 from torch import Tensor
 
 from vlga.checkpoints import load_policy
+from vlga.conventions.ego_status import AGENT_SOURCES, PLANNER_SOURCES
 from vlga.policy import VLGAPolicy
 
-#: Agent ego-status settings -> the planner's conditioning source. "sensors" conditions on the measured
-#: status; "none" on the agent's zeroed status; "predicted" on P's self-prediction.
-AGENT_EGO_SOURCES = {"sensors": "gt", "gt": "gt", "none": "gt", "predicted": "predicted"}
+#: What ``plan`` takes: the agent's settings, or the planner's own sources as they are.
+AGENT_EGO_SOURCES = {**AGENT_SOURCES, **{source: source for source in PLANNER_SOURCES}}
 
 
 @runtime_checkable

@@ -26,7 +26,8 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from vlga import weights
-from vlga.backbones.unidrivevla.ego_status import (
+from vlga.conventions.ego_status import (
+    PLANNER_SOURCES,
     STATUS_DIMS,
     check_layout,
     ego_status_from_batch,
@@ -40,7 +41,6 @@ from vlga.heads.unidrivevla_conditioning import ActionTokens
 from vlga.heads.waypoints import waypoints_to_deltas
 from vlga.nn.flow_matching import euler_sample, training_point
 
-EGO_STATUS_SOURCES = ("gt", "predicted")
 X_T, T = "action_x_t", "action_t"  # batch overrides: (B, S, 2) normalised noisy deltas and (B,) flow time
 
 
@@ -51,8 +51,8 @@ def require(batch: Mapping[str, Any], keys: tuple[str, ...], why: str) -> None:
 
 
 def check_source(source: str) -> None:
-    if source not in EGO_STATUS_SOURCES:
-        raise ValueError(f"ego_status_source '{source}' is not one of {', '.join(EGO_STATUS_SOURCES)}")
+    if source not in PLANNER_SOURCES:
+        raise ValueError(f"ego_status_source '{source}' is not one of {', '.join(PLANNER_SOURCES)}")
 
 
 @dataclass(frozen=True)
@@ -75,10 +75,10 @@ class ActionConfig(ExpertConfig):
     command_key / num_commands: the batch key of the navigation command and its classes (3; Bench2Drive: 6,
     ``command_b2d``). delta_mean / delta_std: fixed normalisation of the per-step deltas, metres (Bench2Drive:
     [-0.0222, 2.0249] / [0.6720, 1.8586]). min_snr_gamma, waypoint_loss_weight, waypoint_grad_window: the loss.
-    ego_status_source: "gt" (from the batch, vlga.backbones.unidrivevla.ego_status) or "predicted" (the
+    ego_status_source: "gt" (from the batch, vlga.conventions.ego_status) or "predicted" (the
     ``perception_source`` expert's ``ego_status`` read-out); the expert's ego_status_source attribute starts as
     this and may be switched at evaluation. status_layout: which release's status values the GT status holds,
-    ``nuscenes`` or ``bench2drive`` (vlga.backbones.unidrivevla.ego_status); status_dims: how many (6;
+    ``nuscenes`` or ``bench2drive`` (vlga.conventions.ego_status); status_dims: how many (6;
     ``nuscenes`` takes up to 9, the converter's leading entries: 7-9 are the ego velocity).
     checkpoint: this expert's weights (vlga layout, from ``vlga convert-unidrivevla``), loaded strictly at
     build time; they train in the joint stage."""

@@ -22,7 +22,7 @@ from vlga.backbones.unidrivevla.aggregation import lidar_to_image
 from vlga.backbones.unidrivevla.anchors import anchors_to_boxes
 from vlga.backbones.unidrivevla.config import SparsePerceptionConfig
 from vlga.backbones.unidrivevla.decoder import LayerPredictions
-from vlga.backbones.unidrivevla.ego_status import (
+from vlga.conventions.ego_status import (
     check_layout,
     ego_status_from_batch,
     ego_status_weight,
@@ -43,7 +43,7 @@ class PerceptionConfig(ExpertConfig):
     in the baseline stage; UniDriveVLA decodes them with an OccWorld VAE instead, which vlga does not carry, so
     a converted checkpoint needs ``false``). status_layout: the release whose ego-status values (``front_end.
     status_dims`` of them) the read-out predicts and is supervised with, ``nuscenes`` or ``bench2drive``
-    (vlga.backbones.unidrivevla.ego_status). checkpoint: this expert's weights (safetensors, vlga layout, as
+    (vlga.conventions.ego_status). checkpoint: this expert's weights (safetensors, vlga layout, as
     written by ``vlga convert-unidrivevla``), loaded strictly (whether they train is ``model.stage``'s decision)."""
 
     #: Keys of the learned-query P vlga carried before this one (removed, CHANGELOG) -> what replaces them.
@@ -120,7 +120,7 @@ class PerceptionExpert(Expert):
     def read(self, hidden: Tensor, stream: Stream, batch: Mapping[str, Any]) -> dict[str, Tensor]:
         """hidden (B, N, D) -> agent_logits (B, Na, C), agent_boxes (B, Na, 9) (vlga layout), agent_anchors
         (B, Na, 11), agent_quality (B, Na, 2), map_logits (B, Nm, Cm), map_points (B, Nm, P, 2), ego_status
-        (B, 6) (see vlga.backbones.unidrivevla.ego_status), motion_logits (B, Na, M), motion_trajs
+        (B, 6) (see vlga.conventions.ego_status), motion_logits (B, Na, M), motion_trajs
         (B, Na, M, T, 2), occupancy_logits (B, G, G) with the occupancy head; LIDAR_TOP, metres. stage1_*: the
         quality and motion of the decoder's stage 1 (before the MoT), which UniDriveVLA's losses also read."""
         state = stream.extras["front_end"]

@@ -24,14 +24,13 @@ import torch
 from torchmetrics import Metric
 
 from vlga.conventions.bev import OCC_GRID_SIZE
+from vlga.conventions.ego_status import PLANNER_SOURCES
 from vlga.conventions.horizon import NUM_FUTURE_STEPS
 from vlga.metrics.collision import ego_box_collides
 
 PROTOCOLS = ("uniad", "stp3")
 #: Ego-status settings of an evaluation, in Tab. 1 order: GT ego status, or the policy's own prediction of it.
-SETTINGS = ("with ego status", "without ego status")
-#: The planner's ego-status source ("gt": the batch's, "predicted": P's read-out) -> its setting.
-SETTING_OF_SOURCE = {"gt": SETTINGS[0], "predicted": SETTINGS[1]}
+SETTINGS = tuple(PLANNER_SOURCES.values())
 # 0.5 s steps: indices 1, 3, 5 are the waypoints at 1 s, 2 s, 3 s.
 HORIZON_STEP_INDEX = {"1s": 1, "2s": 3, "3s": 5}
 METRIC_KEYS = tuple(f"{name}_{h}" for name in ("L2", "col") for h in (*HORIZON_STEP_INDEX, "avg"))

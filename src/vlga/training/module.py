@@ -16,8 +16,8 @@ from vlga import weights
 from vlga.atomic import atomic_write_bytes
 from vlga.checkpoints import CheckpointError, external_prefixes, load_weights
 from vlga.config import from_dict
+from vlga.conventions.ego_status import PLANNER_SOURCES
 from vlga.metrics.baselines import constant_velocity_baseline
-from vlga.metrics.planning import SETTING_OF_SOURCE
 from vlga.metrics.sampler_noise import keyed_noise
 from vlga.policy import PolicyConfig, VLGAPolicy
 from vlga.quantization import check_mode, quantize_frozen
@@ -28,8 +28,6 @@ from vlga.training.optim import OptimizerConfig, build_optimizer
 from vlga.training.seeding import micro_batch_seed
 from vlga.training.stage import Stage
 from vlga.weights import TensorInfo
-
-EGO_SOURCES = tuple(SETTING_OF_SOURCE)
 
 
 @dataclass
@@ -73,10 +71,10 @@ class VLGAModule(pl.LightningModule):
         stage.apply(self.policy)
         self.optimizer_config = optimizer
         self.ema = EMA(ema.momentum, ema.warmup_steps)
-        self.eval_ego_sources = list(eval_ego_sources or EGO_SOURCES)
+        self.eval_ego_sources = list(eval_ego_sources or PLANNER_SOURCES)
         for source in self.eval_ego_sources:
-            if source not in EGO_SOURCES:
-                raise ValueError(f"model.eval_ego_sources: unknown '{source}' (choose from {', '.join(EGO_SOURCES)})")
+            if source not in PLANNER_SOURCES:
+                raise ValueError(f"model.eval_ego_sources: unknown '{source}' (choose from {', '.join(PLANNER_SOURCES)})")
         if eval_draws < 1:
             raise ValueError(f"model.eval_draws: must be at least 1, got {eval_draws}")
         self.eval_draws, self.eval_seed = eval_draws, eval_seed
@@ -206,7 +204,7 @@ class VLGAModule(pl.LightningModule):
         evaluation = self._evaluation
         evaluation.add_samples(batch["sample_token"], batch.get("scene_description"))
         for source in self.eval_ego_sources:
-            setting = SETTING_OF_SOURCE[source]
+            setting = PLANNER_SOURCES[source]
             for draw in range(self.eval_draws):
                 evaluation.add("policy", setting, self.plan(batch, source, draw), batch, draw)
             evaluation.add("constant_velocity", setting, constant_velocity_baseline(batch, source), batch)
@@ -222,7 +220,7 @@ class VLGAModule(pl.LightningModule):
             evaluation = merge(parts)
         results = evaluation.results("policy")  # the mean over draws
         for label, per_protocol in results.items():
-            source = next(s for s, name in SETTING_OF_SOURCE.items() if name == label)
+            source = next(s for s, name in PLANNER_SOURCES.items() if name == label)
             for protocol, values in per_protocol.items():
                 for k, v in values.items():
                     self.log(f"test/{source}/{protocol}/{k}", v, sync_dist=False)

@@ -497,7 +497,7 @@ def run(head, head_mod, mods, gen: torch.Generator) -> tuple[dict, dict]:
     image_wh = torch.tensor(IMAGE_WH).expand(B, VIEWS, 2).clone()
     command = torch.nn.functional.one_hot(torch.tensor([2, 0]), 3).float()
     # CAN acceleration / rotation rate as vlga derives them from its planar status (a_z = g, no roll / pitch
-    # rate; vlga.backbones.unidrivevla.ego_status), so the GT-status path can be fed from vlga's batch keys.
+    # rate; vlga.conventions.ego_status), so the GT-status path can be fed from vlga's batch keys.
     planar_accel, yaw_rate = torch.randn(B, 2, generator=gen), 0.2 * torch.randn(B, generator=gen)
     ego_status = torch.randn(B, 10, generator=gen)
     ego_status[:, :6] = torch.stack([planar_accel[:, 1], -planar_accel[:, 0], torch.full((B,), 9.80665),

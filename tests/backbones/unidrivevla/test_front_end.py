@@ -9,7 +9,7 @@ import torch.nn.functional as F
 
 from vlga.backbones.unidrivevla.aggregation import DeformableAggregation, lidar_to_image
 from vlga.backbones.unidrivevla.config import SparsePerceptionConfig
-from vlga.backbones.unidrivevla.ego_status import STANDARD_GRAVITY_M_S2, ego_status_from_batch
+from vlga.conventions.ego_status import STANDARD_GRAVITY_M_S2, ego_status_from_batch
 from vlga.backbones.unidrivevla.front_end import SparseFrontEnd
 from vlga.backbones.unidrivevla.keypoints import BoxKeyPoints
 from vlga.heads.min_snr_flow import windowed_cumsum

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from vlga.backbones.unidrivevla.ego_status import ego_status_from_batch, ego_status_weight
+from vlga.conventions.ego_status import ego_status_from_batch, ego_status_weight
 from vlga.data.bench2drive import Bench2DriveDataset
 from vlga.data.bench2drive.synth import SynthRoute, write_synth_route
 from vlga.data.collate import collate_samples

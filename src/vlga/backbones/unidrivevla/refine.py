@@ -60,7 +60,7 @@ class PointRefinement(nn.Module):
 
 
 class EgoStatusRefinement(nn.Module):
-    """Ego status (status_dims) from the ego instance: the leading entries of UniDriveVLA's (vlga.backbones.unidrivevla.ego_status)."""
+    """Ego status (status_dims) from the ego instance: the leading entries of UniDriveVLA's (vlga.conventions.ego_status)."""
 
     def __init__(self, embed_dims: int, status_dims: int):
         super().__init__()

@@ -1,4 +1,15 @@
-"""UniDriveVLA's ego status from a vlga batch, in the layout of the release a checkpoint comes from.
+"""The ego status: where the planner reads it from, how each evaluation setting and agent setting maps onto
+that, and UniDriveVLA's status vector from a vlga batch in the layout of the release a checkpoint comes from.
+The one home of these facts: the experts, the evaluation, the DataModules' batch keys and the closed-loop agent
+ask this module.
+
+Sources. The action expert conditions on the batch's measured status (``gt``: CAN bus / IMU) or on the
+perception expert's self-prediction (``predicted``); ``vlga test`` scores the two as Tab. 1's "with" and
+"without ego status" blocks. The closed-loop agent's ``sensors`` fills the batch's status keys from its
+speedometer and IMU; ``none`` and ``predicted`` leave them zero, so no measurement reaches the model.
+
+Layouts. The batch keys a layout reads are :data:`LAYOUT_KEYS`; the agent fills every layout's keys
+(``vlga.closed_loop.observation``).
 
 ``nuscenes``: the leading ``status_dims`` entries of the nuScenes converter's 10-value ego status
 (``get_ego_status``): the CAN-bus pose message's acceleration, rotation rate and velocity in the ego frame
@@ -23,6 +34,11 @@ from typing import Any
 import torch
 from torch import Tensor
 
+#: The planner's ego-status source -> the evaluation setting it is scored under, in Tab. 1's order.
+PLANNER_SOURCES = {"gt": "with ego status", "predicted": "without ego status"}
+#: The closed-loop agent's ``ego_status_source`` -> the planner's.
+AGENT_SOURCES = {"sensors": "gt", "none": "gt", "predicted": "predicted"}
+
 STANDARD_GRAVITY_M_S2 = 9.80665
 STATUS_DIMS = 6
 #: The nuScenes converter's entries vlga's batches carry: acceleration, rotation rate, velocity; not the steer.
@@ -31,6 +47,11 @@ MAX_NUSCENES_DIMS = 9
 #: ``MAX_SPEED / (0.1 s × 5 frames per keyframe)`` (m/s²), as abnormal readings.
 B2D_MAX_SPEED_M_S = 20.0
 B2D_MAX_ACCEL_M_S2 = B2D_MAX_SPEED_M_S / 0.5
+
+
+#: The batch keys each layout reads (``nuscenes`` reads ``ego_velocity`` only beyond 6 entries).
+LAYOUT_KEYS = {"nuscenes": ("ego_accel", "ego_yaw_rate", "ego_velocity"),
+               "bench2drive": ("ego_velocity", "ego_accel", "ego_angular_velocity", "ego_last_steer")}
 
 
 def _require(batch: Mapping[str, Any], keys: tuple[str, ...], layout: str) -> None:
@@ -42,7 +63,7 @@ def _require(batch: Mapping[str, Any], keys: tuple[str, ...], layout: str) -> No
 def _nuscenes(batch: Mapping[str, Any], dims: int) -> Tensor:
     """ego_accel (B, 2) LIDAR_TOP m/s², ego_yaw_rate (B,) rad/s [, ego_velocity (B, 2) LIDAR_TOP m/s] ->
     (B, dims) of: a_x, a_y, a_z (ego frame, m/s²), roll, pitch, yaw rate (rad/s), v_x, v_y, v_z (m/s)."""
-    _require(batch, ("ego_accel", "ego_yaw_rate") + (("ego_velocity",) if dims > 6 else ()), "nuscenes")
+    _require(batch, LAYOUT_KEYS["nuscenes"][:3 if dims > 6 else 2], "nuscenes")
     accel, yaw_rate = batch["ego_accel"].float(), batch["ego_yaw_rate"].float()
     zero = torch.zeros_like(yaw_rate)
     columns = [accel[:, 1], -accel[:, 0], torch.full_like(zero, STANDARD_GRAVITY_M_S2), zero, zero, yaw_rate]
@@ -55,7 +76,7 @@ def _nuscenes(batch: Mapping[str, Any], dims: int) -> Tensor:
 def _bench2drive(batch: Mapping[str, Any], dims: int) -> Tensor:
     """ego_velocity, ego_accel (B, 2), ego_angular_velocity (B, 3) on LIDAR_TOP axes, ego_last_steer (B,) ->
     (B, 6): speed (m/s), a_forward, a_left (m/s²), rate about forward, about right (rad/s), steer."""
-    _require(batch, ("ego_velocity", "ego_accel", "ego_angular_velocity", "ego_last_steer"), "bench2drive")
+    _require(batch, LAYOUT_KEYS["bench2drive"], "bench2drive")
     velocity, accel = batch["ego_velocity"].float(), batch["ego_accel"].float()
     rate = batch["ego_angular_velocity"].float()
     # LIDAR_TOP is right-handed x right, y forward: about forward is +y, about right is +x.
