@@ -44,16 +44,22 @@ def _world(forward, right):
     return EGO_XY + np.array([forward * c - right * s, forward * s + right * c])
 
 
-def _agent(tmp_path, monkeypatch, traj, route_fr, **cfg):
-    planner = FakePlanner(traj)
-    monkeypatch.setattr("vlga.closed_loop.agent.load_planner", lambda config, checkpoint, **_: planner)
-    lines = ["planner_config: model.yaml", "checkpoint: model.safetensors", "device: cpu",
-             "image_size: [18, 32]", *(f"{k}: {v}" for k, v in cfg.items())]
-    (tmp_path / "agent.yaml").write_text("\n".join(lines) + "\n")
+def agent_with(tmp_path, monkeypatch, load_planner, route_fr, **cfg) -> VLGAAgent:
+    """A VLGAAgent set up from an agent.yaml of ``cfg`` (on the CPU), ``load_planner`` standing in for the
+    checkpoint loader, on route ``route_fr``."""
+    monkeypatch.setattr("vlga.closed_loop.agent.load_planner", load_planner)
+    cfg = {"planner_config": "model.yaml", "checkpoint": "model.safetensors", "device": "cpu",
+           "image_size": "[18, 32]", **cfg}
+    (tmp_path / "agent.yaml").write_text("".join(f"{k}: {v}\n" for k, v in cfg.items()))
     agent = VLGAAgent("localhost", 2000)
     agent.setup(str(tmp_path / "agent.yaml"))
     set_route(agent, route_fr)
-    return agent, planner
+    return agent
+
+
+def _agent(tmp_path, monkeypatch, traj, route_fr, **cfg):
+    planner = FakePlanner(traj)
+    return agent_with(tmp_path, monkeypatch, lambda config, checkpoint, **_: planner, route_fr, **cfg), planner
 
 
 def set_route(agent, route_fr):

@@ -5,9 +5,8 @@ from pathlib import Path
 
 import pytest
 import torch
-from test_agent import AHEAD, STRAIGHT, FakePlanner, _input, set_route
+from test_agent import AHEAD, STRAIGHT, FakePlanner, _input, agent_with
 
-from vlga.closed_loop import VLGAAgent
 from vlga.closed_loop.planner import CheckpointPlanner
 from vlga.policy import VLGAPolicy, load_policy_config
 
@@ -18,14 +17,12 @@ TINY = Path(__file__).parents[2] / "configs/model/tiny.yaml"
 
 def _agent(tmp_path, monkeypatch, make_planner, **cfg):
     built = []
-    monkeypatch.setattr("vlga.closed_loop.agent.load_planner",
-                        lambda config, checkpoint, compile=False, **_: built.append(compile) or make_planner(compile))
-    lines = ["planner_config: model.yaml", "checkpoint: model.safetensors", "device: cpu", "dtype: float32",
-             "image_size: [96, 192]", *(f"{k}: {v}" for k, v in cfg.items())]
-    (tmp_path / "agent.yaml").write_text("\n".join(lines) + "\n")
-    agent = VLGAAgent("localhost", 2000)
-    agent.setup(str(tmp_path / "agent.yaml"))
-    set_route(agent, AHEAD)
+
+    def load(config, checkpoint, compile=False, **_):
+        built.append(compile)
+        return make_planner(compile)
+
+    agent = agent_with(tmp_path, monkeypatch, load, AHEAD, dtype="float32", image_size="[96, 192]", **cfg)
     return agent, built
 
 

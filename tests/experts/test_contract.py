@@ -131,8 +131,7 @@ def test_losses_are_declared_finite_scalars_and_every_trainable_parameter_gets_a
 
 
 #: The registered experts that plan iteratively (override Expert.generate); the others decode in one pass.
-PLANNERS = sorted(n for n in NAMES if n in {e.name for e in experts.available()}
-                  and experts.get(n).generate is not Expert.generate)
+PLANNERS = sorted(e.name for e in experts.available() if experts.get(e.name).generate is not Expert.generate)
 
 
 @pytest.mark.parametrize("planner", PLANNERS)
