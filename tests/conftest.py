@@ -7,7 +7,9 @@ import pytest
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
+# Under pytest-xdist each worker gets its share of the cores, so workers do not oversubscribe them.
+_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+torch.set_num_threads(max(1, min(2, (os.cpu_count() or 1) // _WORKERS)))
 
 from plugin_fixture import PLUGIN_FIXTURE  # noqa: E402 - tests/ is on the path from the line above
 
@@ -35,6 +37,12 @@ def with_plugin(installed_plugin, monkeypatch):
     """The fixture package importable and its entry points registered, for this test only."""
     monkeypatch.syspath_prepend(str(installed_plugin))
     return installed_plugin
+
+
+def pytest_collection_modifyitems(items):
+    """Modules marked `long` first (a stable sort keeps every other test in its place): xdist hands modules out
+    in collection order, and a long module handed out last would keep one worker busy after the other is done."""
+    items.sort(key=lambda item: item.get_closest_marker("long") is None)
 
 
 @pytest.fixture(autouse=True)

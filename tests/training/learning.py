@@ -1,13 +1,11 @@
-"""Learning on the synthetic driving task: L_pmap falls in the geometry stage, and the joint stage lowers the
-policy's planning error against its own untrained start."""
+"""What the two learning tests share: a stage's CLI with a loss trace, and the val split's planning error."""
 
 import lightning.pytorch as pl
 import torch
 
-from vlga.checkpoints import load_weights
 from vlga.cli import build_cli
-from vlga.metrics.baselines import constant_velocity_plan
 from vlga.metrics import PlanningMetrics
+from vlga.metrics.baselines import constant_velocity_plan
 
 
 class LossTrace(pl.Callback):
@@ -19,6 +17,7 @@ class LossTrace(pl.Callback):
 
 
 def build(stage: str, steps: int, lr: str, *extra: str):
+    """``vlga fit --config configs/STAGE.yaml`` for ``steps`` optimizer steps at ``lr``, not yet run."""
     trace = LossTrace()
     cli = build_cli(["--config", f"configs/{stage}.yaml", "--trainer.max_steps", str(steps),
                      "--trainer.max_epochs", "1000", "--trainer.limit_val_batches", "0",
@@ -27,6 +26,10 @@ def build(stage: str, steps: int, lr: str, *extra: str):
                      "--data.batch_size", "4", *extra], run=False)
     cli.trainer.callbacks.append(trace)
     return cli, trace.losses
+
+
+def mean(values: list[float]) -> float:
+    return sum(values) / len(values)
 
 
 def val_l2(cli) -> tuple[float, float]:
@@ -44,25 +47,3 @@ def val_l2(cli) -> tuple[float, float]:
             cv.update(constant_velocity_plan(batch["ego_velocity"]), *args)
     module.train(training)
     return float(ours.compute()["L2_avg"]), float(cv.compute()["L2_avg"])
-
-
-def test_pointmap_loss_falls_and_joint_stage_learns_to_plan(workdir):
-    cli, losses = build("geometry_stage", 80, "1e-3")
-    cli.trainer.fit(cli.model, cli.datamodule)
-    first, last = sum(losses[:10]) / 10, sum(losses[-10:]) / 10
-    assert last < first - 0.1 * abs(first), f"pointmap loss did not fall: {first:.3f} -> {last:.3f}"
-
-    cli, losses = build("joint_stage", 600, "2e-3", "--model.init_from", "runs/geometry_stage")
-    # What the module's setup does at fit start, done here so the untrained start can be scored first.
-    load_weights(cli.model.policy, "runs/geometry_stage")
-    cli.datamodule.processor = cli.model.policy.processor()
-    before, l2_cv = val_l2(cli)
-    cli.trainer.fit(cli.model, cli.datamodule)
-    after, _ = val_l2(cli)
-    first, last = sum(losses[:20]) / 20, sum(losses[-20:]) / 20
-    print(f"joint stage: loss {first:.3f} -> {last:.3f}; UniAD L2 avg {before:.3f} m untrained -> {after:.3f} m "
-          f"trained; constant velocity {l2_cv:.3f} m")
-    assert last < first - 0.2 * abs(first), f"joint loss did not fall: {first:.3f} -> {last:.3f}"
-    # The reference is the same policy before the joint stage (geometry-stage weights, A untrained). Beating
-    # constant velocity is the ablation's bar (issue #14), not this smoke test's.
-    assert after < 0.7 * before, f"joint training did not lower L2 by 30 %: {before:.3f} -> {after:.3f} m"
