@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from vlga import experts
-from vlga.backbones.qwen3_vl import QWEN3_VL_PRESETS
+from vlga.upstream.qwen3_vl import QWEN3_VL_PRESETS
 from vlga.config import ConfigError, from_dict, resolve_preset
 from vlga.experts.understanding import UnderstandingConfig
 

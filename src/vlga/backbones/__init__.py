@@ -1,7 +1,6 @@
-"""Pretrained feature sources, implemented natively and loaded from their published checkpoints: Qwen3-VL
-(the understanding expert's vision tower and decoder layout) and the geometry backbones behind
-:class:`GeometryBackbone` (DVGT-2 built in; others register under the ``vlga.backbones`` entry-point
-group). Importing this package imports no backbone implementation.
+"""Geometry backbones, the plug-in kind behind :class:`GeometryBackbone`: DVGT-2 built in (implemented natively
+and loaded from its published checkpoint), others registered under the ``vlga.backbones`` entry-point group.
+Importing this package imports no backbone implementation.
 """
 
 from vlga.backbones.base import GeometryBackbone

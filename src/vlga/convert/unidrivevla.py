@@ -28,8 +28,8 @@ from safetensors.torch import save_file
 from torch import Tensor
 
 from vlga import weights
-from vlga.backbones.qwen3_vl.checkpoint import checkpoint_key, read_hf_config
-from vlga.backbones.unidrivevla.checkpoint import (
+from vlga.upstream.qwen3_vl.checkpoint import checkpoint_key, read_hf_config
+from vlga.upstream.unidrivevla.checkpoint import (
     DECODER,
     LM,
     LORA_INFIX,

@@ -18,17 +18,17 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from vlga import weights
-from vlga.backbones.unidrivevla.aggregation import lidar_to_image
-from vlga.backbones.unidrivevla.anchors import anchors_to_boxes
-from vlga.backbones.unidrivevla.config import SparsePerceptionConfig
-from vlga.backbones.unidrivevla.decoder import LayerPredictions
+from vlga.upstream.unidrivevla.aggregation import lidar_to_image
+from vlga.upstream.unidrivevla.anchors import anchors_to_boxes
+from vlga.upstream.unidrivevla.config import SparsePerceptionConfig
+from vlga.upstream.unidrivevla.decoder import LayerPredictions
 from vlga.conventions.ego_status import (
     check_layout,
     ego_status_from_batch,
     ego_status_weight,
     example_status_inputs,
 )
-from vlga.backbones.unidrivevla.front_end import SparseFrontEnd
+from vlga.upstream.unidrivevla.front_end import SparseFrontEnd
 from vlga.conventions.bev import OCC_GRID_SIZE
 from vlga.experts.base import Expert, ExpertConfig, Stream
 from vlga.heads.detection import box_residual

@@ -18,11 +18,11 @@ from einops import rearrange
 from tokenizers import Tokenizer
 from torch import Tensor, nn
 
-from vlga.backbones.qwen3_vl.checkpoint import check_token_ids, expert_fields, load_weights
-from vlga.backbones.qwen3_vl.config import Qwen3VLVisionConfig
-from vlga.backbones.qwen3_vl.patchify import patchify
-from vlga.backbones.qwen3_vl.presets import QWEN3_VL_PRESETS
-from vlga.backbones.qwen3_vl.vision import Qwen3VLVisionTower
+from vlga.upstream.qwen3_vl.checkpoint import check_token_ids, expert_fields, load_weights
+from vlga.upstream.qwen3_vl.config import Qwen3VLVisionConfig
+from vlga.upstream.qwen3_vl.patchify import patchify
+from vlga.upstream.qwen3_vl.presets import QWEN3_VL_PRESETS
+from vlga.upstream.qwen3_vl.vision import Qwen3VLVisionTower
 from vlga.config import from_dict
 from vlga.conventions.rig import CAMERAS
 from vlga.experts.base import Expert, ExpertConfig, Stream

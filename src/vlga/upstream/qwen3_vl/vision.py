@@ -8,7 +8,7 @@ import torch.nn.functional as F
 from einops import rearrange
 from torch import Tensor, nn
 
-from vlga.backbones.qwen3_vl.config import Qwen3VLVisionConfig
+from vlga.upstream.qwen3_vl.config import Qwen3VLVisionConfig
 from vlga.nn.rope import rotate_half
 
 _ACTIVATIONS = {"gelu_pytorch_tanh": "tanh", "gelu": "none"}

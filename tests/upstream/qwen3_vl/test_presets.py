@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from vlga.backbones.qwen3_vl import QWEN3_VL_PRESETS, patchify
+from vlga.upstream.qwen3_vl import QWEN3_VL_PRESETS, patchify
 from vlga.config import from_dict
 from vlga.experts.understanding import UnderstandingExpert
 from vlga.text.prompt import DrivingPrompt

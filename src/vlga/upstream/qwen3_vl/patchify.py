@@ -6,7 +6,7 @@ import torch
 from einops import repeat
 from torch import Tensor
 
-from vlga.backbones.qwen3_vl.config import Qwen3VLVisionConfig
+from vlga.upstream.qwen3_vl.config import Qwen3VLVisionConfig
 
 
 def patchify(images: Tensor, config: Qwen3VLVisionConfig) -> tuple[Tensor, tuple[int, int]]:

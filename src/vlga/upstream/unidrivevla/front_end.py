@@ -15,11 +15,11 @@ import torch
 from einops import rearrange
 from torch import Tensor, nn
 
-from vlga.backbones.unidrivevla.anchors import default_box_anchors, default_map_anchors
-from vlga.backbones.unidrivevla.config import SparsePerceptionConfig
-from vlga.backbones.unidrivevla.decoder import Cameras, Instances, Stage1, Stage2, UnifiedDecoder
-from vlga.backbones.unidrivevla.ego import EgoFeatureEncoder
-from vlga.backbones.unidrivevla.fusion import FeatureFusion
+from vlga.upstream.unidrivevla.anchors import default_box_anchors, default_map_anchors
+from vlga.upstream.unidrivevla.config import SparsePerceptionConfig
+from vlga.upstream.unidrivevla.decoder import Cameras, Instances, Stage1, Stage2, UnifiedDecoder
+from vlga.upstream.unidrivevla.ego import EgoFeatureEncoder
+from vlga.upstream.unidrivevla.fusion import FeatureFusion
 
 #: Sparse4D's initial class bias: a prior probability of 0.01 per class.
 CLASS_PRIOR_BIAS = -4.59511985013459

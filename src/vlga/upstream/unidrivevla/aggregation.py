@@ -10,7 +10,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from vlga.backbones.unidrivevla.blocks import relu_ln_stack
+from vlga.upstream.unidrivevla.blocks import relu_ln_stack
 from vlga.nn.multi_view_sampling import project_to_views, sample_views
 
 

@@ -13,7 +13,7 @@ import yaml
 from safetensors.torch import load_file
 from udv_golden import MODEL, deepspeed_file, qwen_dir
 
-from vlga.backbones.unidrivevla.checkpoint import lora_pair
+from vlga.upstream.unidrivevla.checkpoint import lora_pair
 from vlga.weights import CheckpointError
 from vlga.cli import main
 from vlga.convert.unidrivevla import convert

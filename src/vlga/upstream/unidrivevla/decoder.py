@@ -15,19 +15,19 @@ from dataclasses import dataclass, replace
 import torch
 from torch import Tensor, nn
 
-from vlga.backbones.unidrivevla.aggregation import DeformableAggregation
-from vlga.backbones.unidrivevla.anchors import (
+from vlga.upstream.unidrivevla.aggregation import DeformableAggregation
+from vlga.upstream.unidrivevla.anchors import (
     COS,
     SIN,
     BoxAnchorEncoder,
     PointAnchorEncoder,
     default_motion_anchors,
 )
-from vlga.backbones.unidrivevla.attention import InstanceAttention
-from vlga.backbones.unidrivevla.config import SparsePerceptionConfig
-from vlga.backbones.unidrivevla.ffn import AsymmetricFFN
-from vlga.backbones.unidrivevla.keypoints import BoxKeyPoints, PointKeyPoints
-from vlga.backbones.unidrivevla.refine import (
+from vlga.upstream.unidrivevla.attention import InstanceAttention
+from vlga.upstream.unidrivevla.config import SparsePerceptionConfig
+from vlga.upstream.unidrivevla.ffn import AsymmetricFFN
+from vlga.upstream.unidrivevla.keypoints import BoxKeyPoints, PointKeyPoints
+from vlga.upstream.unidrivevla.refine import (
     BoxRefinement,
     EgoStatusRefinement,
     MotionRefinement,

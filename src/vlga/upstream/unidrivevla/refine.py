@@ -6,8 +6,8 @@ import torch
 from einops import rearrange
 from torch import Tensor, nn
 
-from vlga.backbones.unidrivevla.anchors import BOX_DIM, COS, SIN, VX, H, W, X, Z
-from vlga.backbones.unidrivevla.blocks import Scale, relu_ln_stack
+from vlga.upstream.unidrivevla.anchors import BOX_DIM, COS, SIN, VX, H, W, X, Z
+from vlga.upstream.unidrivevla.blocks import Scale, relu_ln_stack
 
 
 def _branch(width: int, out_dim: int) -> nn.Sequential:

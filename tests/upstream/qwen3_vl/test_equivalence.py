@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from vlga.backbones.qwen3_vl import patchify
-from vlga.backbones.qwen3_vl.config import Qwen3VLVisionConfig
+from vlga.upstream.qwen3_vl import patchify
+from vlga.upstream.qwen3_vl.config import Qwen3VLVisionConfig
 from vlga.experts.understanding import load_qwen3_vl
 from vlga.mot import MoT, MoTConfig
 

@@ -6,7 +6,7 @@ import torch
 from einops import rearrange
 from torch import Tensor, nn
 
-from vlga.backbones.unidrivevla.anchors import COS, SIN, H, W, X, Z
+from vlga.upstream.unidrivevla.anchors import COS, SIN, H, W, X, Z
 
 
 class BoxKeyPoints(nn.Module):

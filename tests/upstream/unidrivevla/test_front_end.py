@@ -7,11 +7,11 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from vlga.backbones.unidrivevla.aggregation import DeformableAggregation, lidar_to_image
-from vlga.backbones.unidrivevla.config import SparsePerceptionConfig
+from vlga.upstream.unidrivevla.aggregation import DeformableAggregation, lidar_to_image
+from vlga.upstream.unidrivevla.config import SparsePerceptionConfig
 from vlga.conventions.ego_status import STANDARD_GRAVITY_M_S2, ego_status_from_batch
-from vlga.backbones.unidrivevla.front_end import SparseFrontEnd
-from vlga.backbones.unidrivevla.keypoints import BoxKeyPoints
+from vlga.upstream.unidrivevla.front_end import SparseFrontEnd
+from vlga.upstream.unidrivevla.keypoints import BoxKeyPoints
 from vlga.heads.min_snr_flow import windowed_cumsum
 
 W_PX, H_PX, F_PX = 8, 4, 4.0

@@ -8,8 +8,8 @@ import pytest
 import torch
 from safetensors.torch import load_file, save_file
 
-from vlga.backbones.qwen3_vl import QWEN3_VL_PRESETS
-from vlga.backbones.qwen3_vl.checkpoint import expert_fields, load_weights, shard_files
+from vlga.upstream.qwen3_vl import QWEN3_VL_PRESETS
+from vlga.upstream.qwen3_vl.checkpoint import expert_fields, load_weights, shard_files
 from vlga.config import from_dict
 from vlga.experts.understanding import UnderstandingExpert, load_qwen3_vl
 from vlga.weights import CheckpointError

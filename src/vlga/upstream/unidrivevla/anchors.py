@@ -11,7 +11,7 @@ import math
 import torch
 from torch import Tensor, nn
 
-from vlga.backbones.unidrivevla.blocks import relu_ln_stack
+from vlga.upstream.unidrivevla.blocks import relu_ln_stack
 
 X, Y, Z, W, L, H, SIN, COS, VX = 0, 1, 2, 3, 4, 5, 6, 7, 8
 BOX_DIM = 11

@@ -21,8 +21,8 @@ With --layouts it also builds the released 2B and 8B heads from their stage-2 co
 writes their key -> shape layouts, which check vlga_base.yaml / vlga_large.yaml against the real key sets.
 
 Usage (a venv with torch, transformers==4.57.1's dependencies, peft, timm; no torchvision needed):
-    python tests/backbones/unidrivevla/generate_goldens.py --layouts \
-        --mirror /work/.mirror/xiaomi-research+unidrivevla/repo --out tests/backbones/unidrivevla/data
+    python tests/upstream/unidrivevla/generate_goldens.py --layouts \
+        --mirror /work/.mirror/xiaomi-research+unidrivevla/repo --out tests/upstream/unidrivevla/data
 """
 
 from __future__ import annotations
