@@ -22,7 +22,7 @@ AGENTS = sorted(str(p.relative_to(CONFIGS)) for p in (CONFIGS / "agents").glob("
 def test_every_yaml_is_covered():
     covered = set(STAGES) | {f"model/{m}" for m in MODELS} | set(OVERLAYS) | set(AGENTS)
     covered |= {"from_baseline.yaml", "data/demo.yaml", "data/nuscenes.yaml", "data/bench2drive.yaml",
-                "geometry_world.yaml", "gnss_noise.yaml"}
+                "geometry_world.yaml", "gnss_noise.yaml", "positive_control.yaml"}
     every = {str(p.relative_to(CONFIGS)) for p in CONFIGS.rglob("*.yaml")}
     assert every <= covered, f"configs without a validating test: {sorted(every - covered)}"
 
@@ -58,17 +58,25 @@ def parse_only(args: list[str]):
 
 
 def test_ablation_data_is_the_geometry_world_with_hundreds_of_val_samples_of_every_kind():
-    from vlga.data.synth.world import ALL_KINDS
+    from vlga.data.synth.world import KINDS, METRIC_KINDS
     from vlga.data.synth.writer import scene_scenario, synth_config
 
+    world_kinds = set(KINDS + METRIC_KINDS)  # every kind but the positive control's debris ones
     cfg = parse_only(["--config", str(CONFIGS / "joint_stage.yaml"), "--config", str(CONFIGS / "geometry_world.yaml")])
     assert cfg.data.init_args.batch_size == 4  # the stage's own
     synth = synth_config(cfg.data.init_args.synth)
-    assert synth.obstacle_scale == (0.5, 2.0) and synth.random_layout and set(synth.kinds) == set(ALL_KINDS)
+    assert synth.obstacle_scale == (0.5, 2.0) and synth.random_layout and set(synth.kinds) == world_kinds
     assert synth.val_scenes * synth.keyframes_per_scene >= 300
     n_train = synth.num_scenes - synth.val_scenes
     for split in (range(n_train), range(n_train, synth.num_scenes)):
-        assert {scene_scenario(synth, i).kind for i in split} == set(ALL_KINDS)
+        assert {scene_scenario(synth, i).kind for i in split} == world_kinds
+
+
+def test_positive_control_overlay_sets_the_collision_categories_on_every_stage():
+    for stage in STAGES:
+        cfg = parse_only(["--config", str(CONFIGS / stage), "--config", str(CONFIGS / "positive_control.yaml")])
+        assert cfg.data.init_args.collision_categories == ["movable_object.debris"]
+        assert "debris_stop_or_go" in cfg.data.init_args.synth["kinds"]
 
 
 @pytest.mark.parametrize("stage", STAGES)

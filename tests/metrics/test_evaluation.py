@@ -223,3 +223,22 @@ def test_paired_bootstrap_matches_scipys_paired_percentile_bootstrap():
 
 def _width(interval):
     return interval[1] - interval[0]
+
+
+def test_collisions_are_scored_against_collision_occupancy_where_the_data_has_one():
+    # An obstacle only the collision check knows (the positive-control world's debris): in the grid
+    # collision_occupancy holds, absent from occupancy (P's target). One sample, GT standing still at the origin,
+    # a plan 6 m straight ahead at every step: its ego box covers y 4.5-8.6 m, x -0.9-0.9 m.
+    batch = {"ego_fut_traj": torch.zeros(1, 6, 2), "ego_fut_mask": torch.ones(1, 6, dtype=torch.bool),
+             "occupancy": torch.zeros(1, 6, 200, 200, dtype=torch.uint8)}
+    plan = torch.tensor([[[0.0, 6.0]] * 6])
+    debris = batch["occupancy"].clone()
+    debris[:, 2:, 112, 100] = 1  # the cell at x 0.25 m, y 6.25 m, from the third step on
+    scored = {}
+    for name, extra in (("plain", {}), ("debris", {"collision_occupancy": debris})):
+        builder = EvaluationBuilder()
+        builder.add_samples(["t0"], None)
+        builder.add("policy", "with ego status", plan, {**batch, **extra})
+        scored[name] = builder.build().errors["policy"]["with ego status"].collision[0]
+    np.testing.assert_array_equal(scored["plain"], np.zeros(6))
+    np.testing.assert_array_equal(scored["debris"], [0, 0, 1, 1, 1, 1])

@@ -39,14 +39,8 @@ def boxes_in_frame(
     if not annotations:
         return Agents(np.zeros((0, BOX_DIM), np.float32), np.zeros(0, np.int64), np.zeros(0, np.int64),
                       np.zeros(0, bool))
-    center = np.array([a["translation"] for a in annotations], dtype=np.float64)
-    size_wlh = np.array([a["size"] for a in annotations], dtype=np.float64)
-    rot_global = quat_to_rot(np.array([a["rotation"] for a in annotations], dtype=np.float64))
-    rot = global_to_lidar[:3, :3]
-    center_l = center @ rot.T + global_to_lidar[:3, 3]
-    yaw = yaw_of(rot @ rot_global)
-    velocity = np.stack([annotation_velocity(tables, a) for a in annotations]) @ rot.T
-    boxes = np.concatenate([center_l, size_wlh, yaw[:, None], velocity[:, :2]], axis=1).astype(np.float32)
+    velocity = np.stack([annotation_velocity(tables, a) for a in annotations]) @ global_to_lidar[:3, :3].T
+    boxes = np.concatenate([_box_geometry(annotations, global_to_lidar), velocity[:, :2]], axis=1).astype(np.float32)
     labels = np.array(
         [CLASS_INDEX[CATEGORY_TO_DETECTION[tables.category_of(a)]] for a in annotations], dtype=np.int64
     )
@@ -56,6 +50,28 @@ def boxes_in_frame(
         np.array([instance_index[a["instance_token"]] for a in annotations], dtype=np.int64),
         np.array([a.get("visibility_token", "") != LOW_VISIBILITY_TOKEN for a in annotations], dtype=bool),
     )
+
+
+def _box_geometry(annotations: list[Record], global_to_lidar: np.ndarray) -> np.ndarray:
+    """Annotations -> (M, 7) x, y, z, w, l, h, yaw in the frame of ``global_to_lidar`` (4, 4)."""
+    center = np.array([a["translation"] for a in annotations], dtype=np.float64)
+    size_wlh = np.array([a["size"] for a in annotations], dtype=np.float64)
+    rot_global = quat_to_rot(np.array([a["rotation"] for a in annotations], dtype=np.float64))
+    rot = global_to_lidar[:3, :3]
+    return np.concatenate([center @ rot.T + global_to_lidar[:3, 3], size_wlh, yaw_of(rot @ rot_global)[:, None]],
+                          axis=1)
+
+
+def obstacle_boxes(
+    tables: NuScenesTables, sample: Record, categories: tuple[str, ...], global_to_lidar: np.ndarray
+) -> np.ndarray:
+    """Every annotation of ``sample`` in ``categories`` (no point or visibility filter) -> (K, 9) float32 boxes
+    in the frame of ``global_to_lidar``, velocity 0 (the collision check needs footprints only)."""
+    annotations = [a for a in tables.annotations(sample) if tables.category_of(a) in categories]
+    if not annotations:
+        return np.zeros((0, BOX_DIM), np.float32)
+    geometry = _box_geometry(annotations, global_to_lidar)
+    return np.concatenate([geometry, np.zeros((len(geometry), BOX_DIM - 7))], axis=1).astype(np.float32)
 
 
 def annotation_velocity(tables: NuScenesTables, ann: Record) -> np.ndarray:

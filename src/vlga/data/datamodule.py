@@ -34,18 +34,22 @@ class NuScenesDataModule(SampleDataModule):
         shuffle_seed: int = 0,
         past_gnss_noise_deg: float = 0.0,
         synth: dict[str, Any] | None = None,
+        collision_categories: list[str] | None = None,
     ) -> None:
         """``root=None`` selects the embedded demo set (generated on first use; ``version`` is then ignored).
 
         ``image_size`` is (H, W); ``cache_dir`` defaults to ``$VLGA_CACHE`` or ``~/.cache/vlga``; ``synth``:
-        fields of :class:`vlga.data.synth.SynthConfig` for the demo set (its size, kinds, obstacle geometry).
+        fields of :class:`vlga.data.synth.SynthConfig` for the demo set (its size, kinds, obstacle geometry);
+        ``collision_categories``: :attr:`vlga.data.sample.SampleConfig.collision_categories` (None: none, UniAD's
+        protocol; the positive-control world's overlay sets ``[movable_object.debris]``).
         """
         super().__init__(batch_size, num_workers, persistent_workers, pin_memory, train_split, val_split,
                          shuffle_seed, past_gnss_noise_deg)
         self.save_hyperparameters()
         self.root, self.version = root, version
         self.prepared_dir = prepared_dir
-        self.config = SampleConfig(image_hw=(int(image_size[0]), int(image_size[1])), num_sweeps=num_sweeps)
+        self.config = SampleConfig(image_hw=(int(image_size[0]), int(image_size[1])), num_sweeps=num_sweeps,
+                                   collision_categories=tuple(collision_categories or ()))
         self.max_boxes = max_boxes
         self.cache_dir = cache_dir
         self._resolved: tuple[str, str] | None = None

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from vlga.conventions.rig import CAMERAS, LIDAR
-from vlga.data.agents import boxes_in_frame, detection_annotations
+from vlga.data.agents import boxes_in_frame, detection_annotations, obstacle_boxes
 from vlga.data.ego import ego_status, neighbour_samples, waypoints
 from vlga.data.errors import DataError
 from vlga.data.geometry import invert_pose
@@ -20,7 +20,8 @@ from vlga.data.tables import NuScenesTables, Record
 class NuScenesSource:
     """Keyframes of one dataset version, read in their LIDAR_TOP frame: a `vlga.data.source.SampleSource`.
 
-    ``config`` gives the LiDAR sweeps accumulated, the horizon and the minimum returns a box needs.
+    ``config`` gives the LiDAR sweeps accumulated, the horizon, the minimum returns a box needs and the
+    categories the collision check adds (``future_obstacles``).
     """
 
     def __init__(self, tables: NuScenesTables, config: SampleConfig) -> None:
@@ -61,6 +62,10 @@ class NuScenesSource:
             agents=self._agents(sample, global_to_lidar, index),
             future_agents=[
                 None if later is None else self._agents(later, global_to_lidar, index) for later in future
+            ],
+            future_obstacles=None if not cfg.collision_categories else [
+                None if later is None else obstacle_boxes(t, later, cfg.collision_categories, global_to_lidar)
+                for later in future
             ],
             scene_description=scene.get("description"),
         )

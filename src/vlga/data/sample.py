@@ -7,13 +7,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vlga.config import ConfigError
 from vlga.conventions.depth import DEPTH_RANGE_M
 from vlga.conventions.horizon import NUM_FUTURE_STEPS, NUM_PAST_STEPS
+from vlga.data.classes import CATEGORY_TO_DETECTION
 from vlga.data.geometry import invert_pose
 from vlga.data.images import scale_intrinsics
 from vlga.data.pointmap import project_pointmap
 from vlga.data.source import CameraView, SampleSource
-from vlga.data.targets import agent_targets, driving_command
+from vlga.data.targets import agent_targets, collision_occupancy, driving_command
 
 
 @dataclass(frozen=True)
@@ -27,11 +29,24 @@ class SampleConfig:
     past_steps: int = NUM_PAST_STEPS
     #: mmdet3d's ``valid_flag``: a box needs this many LiDAR + radar returns to be a target.
     min_box_points: int = 1
+    #: nuScenes categories outside the detection classes (e.g. ``movable_object.debris``) whose boxes the
+    #: planning collision check counts besides UniAD's vehicle occupancy: written as ``collision_occupancy``,
+    #: never into P's targets (boxes, labels, ``occupancy``). Empty (the default): UniAD's protocol, no key.
+    collision_categories: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "collision_categories", tuple(self.collision_categories))
+        annotated = [c for c in self.collision_categories if c in CATEGORY_TO_DETECTION]
+        if annotated:
+            raise ConfigError(f"data.collision_categories: '{annotated[0]}' is a detection class's category "
+                              f"(P's targets hold it); name categories outside CATEGORY_TO_DETECTION")
 
     def to_json(self) -> str:
-        return json.dumps(
-            {k: list(v) if isinstance(v, tuple) else v for k, v in self.__dict__.items()}, sort_keys=True
-        )
+        fields = {k: list(v) if isinstance(v, tuple) else v for k, v in self.__dict__.items()}
+        # Left out while empty, so every set prepared before the option existed keeps its config.
+        if not self.collision_categories:
+            del fields["collision_categories"]
+        return json.dumps(fields, sort_keys=True)
 
 
 @dataclass(frozen=True)
@@ -69,6 +84,8 @@ class SampleBuilder:
         command = driving_command(*raw.ego_future) if raw.command is None else raw.command
         arrays["command"] = np.array(command, dtype=np.int64)
         arrays.update(agent_targets(raw.agents, raw.future_agents))
+        if raw.future_obstacles is not None:
+            arrays["collision_occupancy"] = collision_occupancy(arrays["occupancy"], raw.future_obstacles)
         arrays.update(raw.extras)
         meta = {
             "sample_token": raw.sample_token,

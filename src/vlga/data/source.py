@@ -56,7 +56,9 @@ class SourceSample:
     ``cameras`` in `vlga.conventions.rig.CAMERAS` order; ``points_lidar`` (N, 3) the LiDAR points the
     pointmaps are projected from; ``ego_future``/``ego_past`` (T, 2) float32 waypoints and (T,) bool validity,
     past oldest first; ``future_agents`` the agents at each future keyframe, None where the recording has
-    ended; ``scene_description`` the scene's free-text description where the format has one (nuScenes'
+    ended; ``future_obstacles``, where the planning collision check also counts boxes P has no target for
+    (`vlga.data.sample.SampleConfig.collision_categories`), their (K, 9) boxes at each future keyframe (None
+    where the recording has ended), else None; ``scene_description`` the scene's free-text description where the format has one (nuScenes'
     ``scene.description``; the embedded set's is ``"synthetic KIND"``, its scenario kind); ``command`` the driving command (`vlga.conventions.horizon` codes) where the source records the
     one the policy is given when driving (Bench2Drive's route command), None to derive it from
     ``ego_future`` (nuScenes, `vlga.data.targets.driving_command`); ``extras`` further source-specific
@@ -73,6 +75,7 @@ class SourceSample:
     agents: Agents
     future_agents: list[Agents | None]
     command: int | None = None
+    future_obstacles: list[np.ndarray | None] | None = None
     scene_description: str | None = None
     extras: dict[str, np.ndarray] = field(default_factory=dict)
 

@@ -60,6 +60,17 @@ def occupancy(agents: Agents) -> np.ndarray:
     return rasterize_occupancy(bev_corners(agents.boxes[keep]))
 
 
+def collision_occupancy(occupancy: np.ndarray, obstacles: list[np.ndarray | None]) -> np.ndarray:
+    """(T, 200, 200) occupancy + each future step's (K, 9) obstacle boxes (None: the step does not exist) ->
+    the grid the planning collision check scores against: the occupancy with the obstacles' footprints added.
+    Every obstacle box counts, whatever its visibility: the check is about the world, not what a sensor saw."""
+    grid = occupancy.copy()
+    for step, boxes in enumerate(obstacles):
+        if boxes is not None and len(boxes):
+            grid[step] |= rasterize_occupancy(bev_corners(boxes))
+    return grid
+
+
 def agent_targets(now: Agents, future: list[Agents | None]) -> dict[str, np.ndarray]:
     """Current agents, the same instances at each future keyframe (current frame), future occupancy.
 

@@ -166,14 +166,15 @@ class EvaluationBuilder:
         self.kinds.extend(scenario_kind(d) for d in (descriptions or [None] * len(sample_tokens)))
 
     def add(self, planner: str, setting: str, pred_traj: torch.Tensor, batch: Mapping, draw: int = 0) -> None:
-        """Score (B, 6, 2) m planned waypoints against the batch's GT future and occupancy; ``draw``: which of
-        the policy's plans of these samples (the reference planners are deterministic: draw 0 only)."""
+        """Score (B, 6, 2) m planned waypoints against the batch's GT future and occupancy (its
+        ``collision_occupancy`` where the data adds obstacles P has no target for); ``draw``: which of the
+        policy's plans of these samples (the reference planners are deterministic: draw 0 only)."""
         if planner not in PLANNERS or setting not in SETTINGS:
             raise ValueError(f"unknown planner {planner!r} or setting {setting!r}")
         if draw < 0 or (draw and planner != "policy"):
             raise ValueError(f"draw {draw}: only the policy is sampled, with draws 0, 1, ...")
         l2_m, collision = planning_errors(pred_traj.float(), batch["ego_fut_traj"], batch["ego_fut_mask"],
-                                          batch["occupancy"])
+                                          batch.get("collision_occupancy", batch["occupancy"]))
         self._parts.setdefault((planner, setting, draw), []).append((l2_m.cpu(), collision.cpu()))
 
     def build(self) -> Evaluation:

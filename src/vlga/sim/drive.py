@@ -15,6 +15,7 @@ Writes ``OUT/results.json`` (the leaderboard's schema, rewritten after every rou
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
@@ -31,7 +32,8 @@ from vlga.cli_args import ArgumentParser
 from vlga.closed_loop.agent import VLGAAgent
 from vlga.closed_loop.baselines import ConstantVelocityAgent
 from vlga.closed_loop.config import load_agent_config
-from vlga.data.synth.writer import SynthConfig
+from vlga.config import ConfigError, read_yaml
+from vlga.data.synth.writer import SynthConfig, synth_config
 from vlga.sim.carla_world import carla_xy, carla_yaw_deg
 from vlga.sim.criteria import MAX_TICKS, RouteCriteria
 from vlga.sim.expert import PrivilegedExpert
@@ -138,21 +140,22 @@ def run_route(index: int, route: SimRoute, spec: AgentSpec, out: Path | None = N
 
 def drive(agent: str, routes: int, seed: int, keyframes: int, out: Path, video: bool = False,
           progress: bool = True, max_ticks: int = MAX_TICKS,
-          gnss_noise_std_deg: float = GNSS_NOISE_STD_DEG, training_routes: bool = False) -> dict[str, Any]:
-    """Run ``routes`` routes of seed ``seed``, held-out scenes unless ``training_routes``
-    (:func:`vlga.sim.routes.route_scenes`); writes and returns the results (leaderboard schema, plus
-    ``vlga_route_set``: which scenes, and whether the demo set trains on them)."""
+          gnss_noise_std_deg: float = GNSS_NOISE_STD_DEG, training_routes: bool = False,
+          world: SynthConfig = SynthConfig()) -> dict[str, Any]:
+    """Run ``routes`` routes of seed ``seed`` in ``world`` (its kinds and layout; the demo set's by default),
+    held-out scenes unless ``training_routes`` (:func:`vlga.sim.routes.route_scenes`); writes and returns the
+    results (leaderboard schema, plus ``vlga_route_set``: which scenes, and whether the world trains on them)."""
     spec = agent_spec(agent)
     target = out / "results.json"
     if target.exists():
         raise FileExistsError(f"{target}: results are already there; choose another --out")
-    scenes = route_scenes(routes, training_routes)
+    scenes = route_scenes(routes, training_routes, world)
     route_set = {"training_routes": training_routes, "seed": seed, "scenes": [f"synth-{i:04d}" for i in scenes],
-                 "label": route_set_label(scenes, seed, training_routes)}
+                 "label": route_set_label(scenes, seed, training_routes, world)}
     records, all_ticks, sensors = [], [], []
     bar = tqdm(scenes, desc=f"vlga drive {spec.name}", unit="route", disable=not progress)
     for index, scene in enumerate(bar):
-        record, ticks, sensors = run_route(index, make_route(scene, seed, keyframes), spec, out, video,
+        record, ticks, sensors = run_route(index, make_route(scene, seed, keyframes, world), spec, out, video,
                                            max_ticks=max_ticks, gnss_noise_std_deg=gnss_noise_std_deg)
         records.append(record)
         all_ticks += ticks
@@ -160,6 +163,20 @@ def drive(agent: str, routes: int, seed: int, keyframes: int, out: Path, video: 
         write_json(target, data)
         bar.set_postfix(DS=f"{sum(r['scores']['score_composed'] for r in records) / len(records):.1f}")
     return data
+
+
+def world_config(path: Path) -> SynthConfig:
+    """An overlay's ``data.synth`` (``configs/positive_control.yaml``) -> its SynthConfig; a file without one, or
+    a bad field, fails in one line naming it."""
+    data = read_yaml(path)
+    data = data.get("data") if isinstance(data, dict) else None
+    synth = data.get("synth") if isinstance(data, dict) else None
+    if not isinstance(synth, dict):
+        raise ConfigError(f"--world {path}: no data.synth mapping (SynthConfig fields) in it")
+    try:
+        return synth_config(synth)
+    except ConfigError as exc:
+        raise ConfigError(f"--world {path}: {exc}") from None
 
 
 def success(record: dict[str, Any]) -> bool:
@@ -195,10 +212,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--agent", required=True, help=f"{' | '.join(BUILTIN_AGENTS)} | AGENT_CONFIG.yaml (VLGAAgent)")
     p.add_argument("--routes", type=int, default=20,
                    help=f"number of routes; route i is scene synth-({HELD_OUT_FIRST}+i), held out from every split "
-                        f"of the demo set ({HELD_OUT_FIRST} scenes), unless --training-routes")
+                        f"of the demo set ({HELD_OUT_FIRST} scenes; with --world, past its num_scenes), unless "
+                        f"--training-routes")
     p.add_argument("--training-routes", action="store_true",
-                   help="drive scenes synth-0000, synth-0001, ... instead: the demo set's training scenes for "
-                        "seed 0 (its val scenes from route 21); the output says so")
+                   help="drive scenes synth-0000, synth-0001, ... instead: the demo set's (or --world's) training "
+                        "scenes for seed 0 (the demo set's val scenes from route 21); the output says so")
+    p.add_argument("--world", type=Path, metavar="OVERLAY.yaml",
+                   help="drive the world an overlay's data.synth describes (e.g. configs/positive_control.yaml, "
+                        "configs/geometry_world.yaml; its seed and keyframes give way to --seed and --keyframes): "
+                        "held-out routes then start past its num_scenes")
     p.add_argument("--seed", type=int, default=0, help="scene seed, as `vlga synth --seed`")
     p.add_argument("--keyframes", type=int, default=SynthConfig().keyframes_per_scene,
                    help="scene length in 0.5 s keyframes, as `vlga synth --keyframes` (sets the route length)")
@@ -214,9 +236,12 @@ def main(argv: list[str] | None = None) -> int:
         raise ValueError(f"--routes and --max-ticks must be at least 1, got {args.routes} and {args.max_ticks}")
     if args.gnss_noise_deg < 0:
         raise ValueError(f"--gnss-noise-deg must be at least 0, got {args.gnss_noise_deg}")
-    print(route_set_label(route_scenes(args.routes, args.training_routes), args.seed, args.training_routes))
+    world = world_config(args.world) if args.world else SynthConfig()
+    world = dataclasses.replace(world, seed=args.seed)
+    print(route_set_label(route_scenes(args.routes, args.training_routes, world), args.seed, args.training_routes,
+                          world))
     data = drive(args.agent, args.routes, args.seed, args.keyframes, args.out, args.video, max_ticks=args.max_ticks,
-                 gnss_noise_std_deg=args.gnss_noise_deg, training_routes=args.training_routes)
+                 gnss_noise_std_deg=args.gnss_noise_deg, training_routes=args.training_routes, world=world)
     print(summary(data))
     print(f"wrote {args.out / 'results.json'}; score it with: vlga b2d-score {args.out / 'results.json'} "
           f"--total-routes {args.routes} --metric-dir {args.out}")

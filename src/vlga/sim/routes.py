@@ -3,17 +3,22 @@
 Route sets: the held-out routes (what ``vlga drive`` drives by default) are scenes ``HELD_OUT_FIRST``,
 ``HELD_OUT_FIRST + 1``, ... of the seed, past every scene a set of the demo set's size writes (scene ``i`` is the
 same world whatever the set's size), so no split of the demo set, train or val, holds them; the training routes
-are scenes 0, 1, ..., the demo set's own train scenes for seed 0 (its val scenes from route 21 on).
+are scenes 0, 1, ..., the demo set's own train scenes for seed 0 (its val scenes from route 21 on). Another
+world (a ``SynthConfig`` with other kinds or layout, e.g. ``configs/positive_control.yaml``'s) holds out the
+scenes past its own ``num_scenes``.
 
 A route follows the path the scene's scripted ego takes (its lane, its swerve) for the length it would cruise
 in the scene's duration; a route through a stop scene therefore runs on past the stopped car, which drives
-on after the scene. Points every ``HOP_M`` (as the leaderboard interpolates routes) carry CARLA RoadOptions:
-a lane change where the path moves sideways, lane following elsewhere (the synthetic roads have no
-junctions). The speed limit is the scripted ego's cruise speed.
+on after the scene. Debris never moves: a route through a scene that halts behind it cannot be completed (the
+lane stays blocked); a driver that halts there ends blocked, one that drives into it also collides. Points
+every ``HOP_M`` (as the leaderboard interpolates routes) carry CARLA RoadOptions: a lane change where the
+path moves sideways, lane following elsewhere (the synthetic roads have no junctions). The speed limit is the
+scripted ego's cruise speed.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,21 +38,24 @@ PLAN_SAMPLE_M = 50.0
 HELD_OUT_FIRST = SynthConfig().num_scenes
 
 
-def route_scenes(routes: int, training: bool = False) -> range:
-    """The scene indices of ``routes`` routes: the held-out ones (from ``HELD_OUT_FIRST``) or, with
-    ``training``, the demo set's own scenes from 0."""
-    start = 0 if training else HELD_OUT_FIRST
+def route_scenes(routes: int, training: bool = False, world: SynthConfig = SynthConfig()) -> range:
+    """The scene indices of ``routes`` routes: the held-out ones (past every scene of ``world``, the demo set
+    by default: from ``HELD_OUT_FIRST``) or, with ``training``, the world's own scenes from 0."""
+    start = 0 if training else world.num_scenes
     return range(start, start + routes)
 
 
-def route_set_label(scenes: range, seed: int, training: bool) -> str:
+def route_set_label(scenes: range, seed: int, training: bool, world: SynthConfig = SynthConfig()) -> str:
     """What a run's routes are, in words, for its output and results file."""
     names = f"synth-{scenes[0]:04d} .. synth-{scenes[-1]:04d} of seed {seed}"
-    train = SynthConfig().num_scenes - SynthConfig().val_scenes
+    train = world.num_scenes - world.val_scenes
+    demo = world.kinds == SynthConfig().kinds
+    which = "the demo set" if demo else f"the world of kinds {', '.join(world.kinds)}"
     if training:
-        return (f"TRAINING ROUTES ({names}): the demo set's own scenes (it trains on synth-0000 .. "
-                f"synth-{train - 1:04d} of seed 0); not a held-out score")
-    return f"held-out routes ({names}): no split of a demo-sized set ({HELD_OUT_FIRST} scenes) holds them"
+        return (f"TRAINING ROUTES ({names}): {which}'s own scenes (it trains on synth-0000 .. "
+                f"synth-{train - 1:04d} of seed {world.seed}); not a held-out score")
+    sized = "a demo-sized set" if demo else which
+    return f"held-out routes ({names}): no split of {sized} ({world.num_scenes} scenes) holds them"
 
 
 @dataclass(frozen=True)
@@ -90,11 +98,12 @@ class SimRoute:
         return np.stack([np.cos(self.heading_rad), np.sin(self.heading_rad)], axis=-1)
 
 
-def make_route(index: int, seed: int, keyframes: int) -> SimRoute:
-    """Route ``index`` of seed ``seed``: the scene ``vlga synth`` writes as synth-<index> with these settings."""
+def make_route(index: int, seed: int, keyframes: int, world: SynthConfig = SynthConfig()) -> SimRoute:
+    """Route ``index`` of seed ``seed``: the scene ``vlga synth`` writes as synth-<index> with these settings,
+    in ``world``'s kinds and layout (the demo set's by default)."""
     if keyframes < 2:
         raise ValueError(f"keyframes must be at least 2, got {keyframes}")
-    config = SynthConfig(num_scenes=index + 1, keyframes_per_scene=keyframes, seed=seed)
+    config = dataclasses.replace(world, keyframes_per_scene=keyframes, seed=seed)
     scenario = scene_scenario(config, index)
     start_m = float(scenario.ego.s_at(np.array(0.0)))
     end_m = start_m + scenario.ego.v0_mps * (keyframes - 1) * KEYFRAME_PERIOD_S

@@ -26,6 +26,7 @@ CATEGORY_RGB = {
     "vehicle.truck": (230, 140, 30),
     "human.pedestrian.adult": (200, 40, 40),
     "movable_object.barrier": (230, 220, 60),
+    "movable_object.debris": (125, 100, 75),
 }
 # Box faces as corner indices; corners are (+-l/2, +-w/2, +-h/2) with bit 0 -> x, bit 1 -> y, bit 2 -> z.
 _FACES = np.array([[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]])

@@ -18,7 +18,16 @@ from vlga.data.synth.rig import LIDAR_TRANSLATION_M
 KINDS = ("curve_left", "stop", "curve_right", "swerve", "follow")
 #: Opt-in kinds (``SynthConfig.kinds``) whose right path follows from a parked car's metric lateral position.
 METRIC_KINDS = ("nudge", "stop_or_go")
-ALL_KINDS = KINDS + METRIC_KINDS
+#: The positive control's kinds (issue #29): nudge / stop_or_go with unannotated debris instead of the parked
+#: car (category DEBRIS_CATEGORY, which no detection class holds; a random shape no annotated class has; it
+#: never moves, so a halt behind it is for good). Only LiDAR and cameras see what decides the path.
+DEBRIS_KINDS = ("debris_nudge", "debris_stop_or_go")
+ALL_KINDS = KINDS + METRIC_KINDS + DEBRIS_KINDS
+#: nuScenes' category for objects left on the road, dropped by the 10-class detection benchmark.
+DEBRIS_CATEGORY = "movable_object.debris"
+#: Ranges (m) of a debris box's width (across the road), length and height, drawn independently: low wide
+#: slabs to narrow bollard-like posts. At least 0.5 m wide and tall, so the 16-beam LiDAR hits it.
+DEBRIS_WLH_RANGE_M = ((0.5, 2.2), (0.4, 1.6), (0.5, 1.4))
 LANE_WIDTH_M = 3.5
 PATH_STEP_M = 0.25
 
@@ -209,7 +218,8 @@ def make_scenario(
     the lane, the ego passes in the oncoming lane; nudge: a car parked at the kerb juts into the ego lane, the
     ego shifts left by exactly what keeps CLEARANCE_M from its near side (none when it does not intrude);
     stop_or_go: the car stands either clear of the ego's path (it drives on) or so far into the lane that no
-    nudge within the lane keeps CLEARANCE_M (it halts behind it), so its lateral position decides.
+    nudge within the lane keeps CLEARANCE_M (it halts behind it), so its lateral position decides;
+    debris_nudge / debris_stop_or_go: the same with a static debris box (DEBRIS_WLH_RANGE_M) in the car's place.
     ``obstacle_scale`` scales those obstacle cars; ``random_layout`` draws the obstacle's distance, the stop
     gap (front bumper to the car's rear), the truck's size and the kerb cars' sizes and offsets. With neither (the default world) the random
     draws are exactly those of the five original kinds.
@@ -242,15 +252,20 @@ def make_scenario(
         ego = Ego(v0, swerve_center_s_m=obstacle_s)
     elif kind == "follow":
         agents.append(Agent("lead_car", "vehicle.car", _CAR, 16.0, 0.0, v0))
-    elif kind in METRIC_KINDS:
-        category, size = _obstacle_car(rng, obstacle_scale)
+    elif kind in METRIC_KINDS + DEBRIS_KINDS:
+        debris = kind in DEBRIS_KINDS
+        category, size = (DEBRIS_CATEGORY, tuple(float(rng.uniform(*r)) for r in DEBRIS_WLH_RANGE_M)) if debris \
+            else _obstacle_car(rng, obstacle_scale)
         # The near side beyond which the ego must nudge; nudge: from 0.6 m short of it to a full nudge;
         # stop_or_go: as often clear of the ego's path as blocking it by 0.1 m or more beyond a full nudge.
         edge = -CLEARANCE_M - EGO_WIDTH_M / 2
-        near_side = float(rng.uniform(edge - 0.6, edge + MAX_NUDGE_M)) if kind == "nudge" else \
+        near_side = float(rng.uniform(edge - 0.6, edge + MAX_NUDGE_M)) if kind.endswith("nudge") else \
             _either(rng, (-2.8, edge - 0.1), (edge + MAX_NUDGE_M + 0.1, 0.3))
-        agents.append(Agent("parked_car", category, size, obstacle_s, near_side - size[0] / 2, 0.0,
-                            depart_t_s=duration_s + 1.0, depart_speed_mps=v0))
+        if debris:
+            agents.append(Agent("debris", category, size, obstacle_s, near_side - size[0] / 2, 0.0))
+        else:
+            agents.append(Agent("parked_car", category, size, obstacle_s, near_side - size[0] / 2, 0.0,
+                                depart_t_s=duration_s + 1.0, depart_speed_mps=v0))
         shift, halt = parked_car_response(near_side)
         ego = Ego(v0, stop_s_m=stop_behind(size[1])) if halt else \
             Ego(v0, swerve_center_s_m=obstacle_s, swerve_offset_m=shift, swerve_ramp_m=12.0,
@@ -269,8 +284,8 @@ def make_scenario(
         )
     # Outside the default world a kerb car is left out where another car is parked (the draws stay the same);
     # the default world keeps its kerb cars as they always were, overlaps included.
-    tidy = random_layout or kind in METRIC_KINDS
-    kerb = agents[:1] if kind in METRIC_KINDS else []
+    tidy = random_layout or kind in METRIC_KINDS + DEBRIS_KINDS
+    kerb = agents[:1] if kind in METRIC_KINDS + DEBRIS_KINDS else []
     for i, s in enumerate(np.sort(rng.uniform(5.0, length - 60.0, size=4))):
         size, d = _CAR, -LANE_WIDTH_M / 2 - 2.2
         if random_layout:

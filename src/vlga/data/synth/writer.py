@@ -82,7 +82,7 @@ class SynthConfig:
     lidar_range_m: float = 70.0
     #: LiDAR sweeps recorded before the first keyframe, so early keyframes have a sweep history too.
     pre_sweeps: int = 10
-    #: Scenario kinds scene i cycles through (kind ``(i + seed) % len(kinds)``); world.ALL_KINDS has all seven.
+    #: Scenario kinds scene i cycles through (kind ``(i + seed) % len(kinds)``); world.ALL_KINDS has all nine.
     kinds: tuple[str, ...] = KINDS
     #: Factor range scaling the stop / nudge / stop_or_go obstacle car; None: every car has the fixed size.
     obstacle_scale: tuple[float, float] | None = None
