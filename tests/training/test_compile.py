@@ -8,11 +8,22 @@ from vlga.data.random_batch import random_batch
 from vlga.policy import VLGAPolicy
 
 
+#: tiny.yaml with one block per stack: Dynamo's capture costs per traced op, and the second block of a stack runs
+#: the same code as the first (U's vision block 0 still feeds the DeepStack injection, P's front end keeps its
+#: decoder layer before and after the MoT). Every expert kind stays, and so does the sampling loop (two steps).
+ONE_BLOCK = {"understanding": {"num_layers": 1, "vision": {"depth": 1}},
+             "perception": {"num_layers": 1},
+             "geometry": {"num_layers": 1, "backbone": {"type": "dvgt2", "config": {
+                 "preset": "tiny", "depth": 1, "encoder": {"depth": 1, "num_heads": 2}}},
+                 "decoder": {"num_layers": 1, "num_heads": 4, "ffn_ratio": 4, "head_hidden_size": 64}},
+             "action": {"num_layers": 1}}
+
+
 def tiny_policy() -> VLGAPolicy:
     torch.manual_seed(0)
     config = shape_only_config("tiny.yaml")
-    for spec in config.experts.values():  # the paper configs checkpoint every expert's layers
-        spec.config["gradient_checkpointing"] = True
+    for name, spec in config.experts.items():  # the paper configs checkpoint every expert's layers
+        spec.config.update(ONE_BLOCK[name], gradient_checkpointing=True)
     policy = VLGAPolicy(config)
     JOINT.apply(policy)
     return policy

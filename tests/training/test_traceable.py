@@ -17,7 +17,10 @@ JOINT = Stage({"action.flow": 1.0, "geometry.pointmap": 0.1}, ["geometry.*", "ac
 
 
 def shape_only_config(name: str):
+    """``name`` without its weight files, on SDPA, and plan() sampling in two Euler steps: each step runs the
+    same code on the prefix's cache, so two show the carry from one step to the next (the configs take 10)."""
     config = without_weights(load_policy_config(MODELS / name))
+    config.experts[config.planner].config["num_sample_steps"] = 2
     return dataclasses.replace(config, mot=dataclasses.replace(config.mot, attention_backend="sdpa"))
 
 
