@@ -1,15 +1,42 @@
 """`vlga fit` → `vlga test` → `vlga export` on the embedded demo, as the README runs them."""
 
 import json
+import os
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import torch
 from safetensors.torch import load_file
 
-from conftest import fast
+from conftest import CONFIGS, fast
 from vlga.cli import main
+
+
+@pytest.fixture(scope="module")
+def fitted_once(tmp_path_factory) -> Path:
+    """A run directory after `vlga fit` of the geometry stage (configs/ copied in, as :func:`workdir`'s), fitted
+    once for this module; tests work on a copy (:func:`fitted`)."""
+    root = tmp_path_factory.mktemp("fitted")
+    shutil.copytree(CONFIGS, root / "configs")
+    cwd = os.getcwd()
+    os.chdir(root)
+    try:
+        assert main(["fit", "--config", "configs/geometry_stage.yaml", *fast()]) == 0
+    finally:
+        os.chdir(cwd)
+    return root
+
+
+@pytest.fixture
+def fitted(fitted_once, tmp_path, monkeypatch) -> Path:
+    """This test's own copy of :func:`fitted_once`, as the working directory."""
+    work = tmp_path / "work"
+    shutil.copytree(fitted_once, work)
+    monkeypatch.chdir(work)
+    return work
 
 
 def vlga(*args: str) -> tuple[int, list[str]]:
@@ -19,8 +46,18 @@ def vlga(*args: str) -> tuple[int, list[str]]:
     return proc.returncode, [line for line in proc.stderr.splitlines() if line.startswith("error:")]
 
 
-def test_fit_test_export_round_trip(workdir, capsys):
-    assert main(["fit", "--config", "configs/geometry_stage.yaml", *fast()]) == 0
+def vlga_in_process(capsys, *args: str) -> tuple[int, list[str]]:
+    """:func:`vlga` through :func:`main` in this process, for a config error: the console script's own exit
+    status and stderr are :func:`test_bad_config_key_is_one_line`'s; an exception main lets through fails here."""
+    capsys.readouterr()
+    code = main(list(args))
+    err = capsys.readouterr().err
+    assert "Traceback" not in err, err[-2000:]
+    return code, [line for line in err.splitlines() if line.startswith("error:")]
+
+
+def test_fit_test_export_round_trip(fitted, capsys):
+    workdir = fitted
     ckpt = next(workdir.glob("runs/geometry_stage/version_*/checkpoints/last.ckpt"))
     raw = torch.load(ckpt, map_location="cpu", weights_only=True)  # nothing in it needs unpickling
     assert "vlga_ema" in raw and all(k.startswith("geometry.") for k in raw["vlga_ema"])
@@ -100,25 +137,25 @@ def test_bad_config_key_is_one_line(workdir):
     # The name UniDriveVLA's P had before it took the canonical one.
     ("unidrivevla_perception", "expert 'unidrivevla_perception' was renamed 'perception' (the paper's P;"),
 ])
-def test_unknown_or_renamed_expert_is_one_line_naming_its_replacement(workdir, typed, message):
+def test_unknown_or_renamed_expert_is_one_line_naming_its_replacement(workdir, capsys, typed, message):
     cfg = workdir / "configs/model/tiny.yaml"
     text = cfg.read_text()
     assert "type: perception\n" in text
     cfg.write_text(text.replace("type: perception\n", f"type: {typed}\n"))
-    code, err = vlga("fit", "--config", "configs/geometry_stage.yaml", *fast())
+    code, err = vlga_in_process(capsys, "fit", "--config", "configs/geometry_stage.yaml", *fast())
     assert code == 2 and len(err) == 1, err
     assert message in err[0]
 
 
-def test_bad_expert_config_key_is_one_line(workdir):
+def test_bad_expert_config_key_is_one_line(workdir, capsys):
     cfg = workdir / "configs/model/tiny.yaml"
     cfg.write_text(cfg.read_text().replace("num_sample_steps: 10", "num_sampel_steps: 10"))
-    code, err = vlga("fit", "--config", "configs/geometry_stage.yaml", *fast())
+    code, err = vlga_in_process(capsys, "fit", "--config", "configs/geometry_stage.yaml", *fast())
     assert code == 2 and len(err) == 1 and "model.policy.experts.action.config: unknown key 'num_sampel_steps'" in err[0]
 
 
-def test_predict_visualize_and_experts_after_fit(workdir, capsys):
-    assert main(["fit", "--config", "configs/geometry_stage.yaml", *fast()]) == 0
+def test_predict_visualize_and_experts_after_fit(fitted, capsys):
+    workdir = fitted
     assert main(["predict", "--config", "configs/geometry_stage.yaml", "--trainer.limit_predict_batches", "1",
                  "--trainer.enable_progress_bar", "false"]) == 0
     (pred,) = workdir.glob("runs/geometry_stage/version_0/checkpoints/predictions_rank0.json")
