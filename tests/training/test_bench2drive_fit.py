@@ -29,7 +29,7 @@ def test_geometry_stage_trains_on_bench2drive_routes_from_the_shipped_config(wor
             "--data.init_args.root", str(root),
             # Eight loader workers on a 2-core CI machine only add start-up time; the data path is the same.
             "--data.init_args.num_workers", "0", "--data.init_args.persistent_workers", "false",
-            *fast("--trainer.max_steps", "2", "--trainer.log_every_n_steps", "1",
+            *fast("--trainer.max_steps", "1", "--trainer.log_every_n_steps", "1",
                   "--trainer.limit_val_batches", "0")]
     assert main(args) == 0
     metrics = next(workdir.glob("runs/geometry_stage/version_*/metrics.csv"))

@@ -15,7 +15,9 @@ def final_weights(run: Path) -> dict:
 
 
 def test_resume_matches_uninterrupted(workdir):
-    args = ["--config", "configs/geometry_stage.yaml", *fast("--trainer.limit_val_batches", "0")]
+    # Two steps an epoch: the epoch boundary is what the resume crosses, not the epoch's length.
+    args = ["--config", "configs/geometry_stage.yaml", *fast("--trainer.limit_train_batches", "2",
+                                                               "--trainer.limit_val_batches", "0")]
     straight = ["--trainer.logger.init_args.save_dir", "straight"]
     assert main(["fit", *args, "--trainer.max_epochs", "2", *straight]) == 0
 
