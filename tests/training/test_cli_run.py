@@ -17,8 +17,8 @@ from vlga.cli import main
 
 @pytest.fixture(scope="module")
 def fitted_once(tmp_path_factory) -> Path:
-    """A run directory after `vlga fit` of the geometry stage (configs/ copied in, as :func:`workdir`'s), fitted
-    once for this module; tests work on a copy (:func:`fitted`)."""
+    """A run directory after `vlga fit` of the geometry stage (configs/ copied in, as :func:`workdir`'s),
+    fitted once for this module; tests work on a copy (:func:`fitted`)."""
     root = tmp_path_factory.mktemp("fitted")
     shutil.copytree(CONFIGS, root / "configs")
     cwd = os.getcwd()
@@ -47,8 +47,9 @@ def vlga(*args: str) -> tuple[int, list[str]]:
 
 
 def vlga_in_process(capsys, *args: str) -> tuple[int, list[str]]:
-    """:func:`vlga` through :func:`main` in this process, for a config error: the console script's own exit
-    status and stderr are :func:`test_bad_config_key_is_one_line`'s; an exception main lets through fails here."""
+    """:func:`vlga` through :func:`main` in this process, for a config error: the console script's own
+    exit status and stderr are :func:`test_bad_config_key_is_one_line`'s; an exception main lets through
+    fails the test."""
     capsys.readouterr()
     code = main(list(args))
     err = capsys.readouterr().err

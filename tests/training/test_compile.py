@@ -8,9 +8,9 @@ from vlga.data.random_batch import random_batch
 from vlga.policy import VLGAPolicy
 
 
-#: tiny.yaml with one block per stack: Dynamo's capture costs per traced op, and the second block of a stack runs
-#: the same code as the first (U's vision block 0 still feeds the DeepStack injection, P's front end keeps its
-#: decoder layer before and after the MoT). Every expert kind stays, and so does the sampling loop (two steps).
+#: tiny.yaml with one block per stack: Dynamo's capture costs per traced op, and the second block of a stack
+#: runs the same code as the first (U's vision block 0 still feeds the DeepStack injection, P's front end keeps
+#: its decoder layer before and after the MoT). Every expert kind stays, and the sampling loop (two steps).
 ONE_BLOCK = {"understanding": {"num_layers": 1, "vision": {"depth": 1}},
              "perception": {"num_layers": 1},
              "geometry": {"num_layers": 1, "backbone": {"type": "dvgt2", "config": {

@@ -17,7 +17,8 @@ def test_frozen_backbone_is_not_copied_into_checkpoints(workdir):
     cfg["experts"]["geometry"]["config"]["backbone"]["weights"] = str(workdir / "dvgt2_tiny.pt")
     cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))
 
-    assert main(["fit", "--config", "configs/geometry_stage.yaml", *fast()]) == 0
+    one_step = fast("--trainer.limit_train_batches", "1")  # what is saved and restored, not how long
+    assert main(["fit", "--config", "configs/geometry_stage.yaml", *one_step]) == 0
     ckpt = next(workdir.glob("runs/geometry_stage/version_0/checkpoints/last.ckpt"))
     raw = torch.load(ckpt, map_location="cpu", weights_only=True)
     assert not any(".geometry.backbone." in k for k in raw["state_dict"])
@@ -30,7 +31,7 @@ def test_frozen_backbone_is_not_copied_into_checkpoints(workdir):
                  "--trainer.enable_progress_bar", "false", "--ckpt_path", str(ckpt),
                  "--model.report_dir", "reports"]) == 0
     assert (workdir / "reports" / "planning_metrics.json").is_file()
-    assert main(["fit", "--config", "configs/geometry_stage.yaml", *fast("--trainer.max_epochs", "2"),
+    assert main(["fit", "--config", "configs/geometry_stage.yaml", *one_step, "--trainer.max_epochs", "2",
                  "--ckpt_path", str(ckpt)]) == 0
     from safetensors.torch import load_file
 
