@@ -29,31 +29,48 @@ def tiny_policy() -> VLGAPolicy:
     return policy
 
 
-def test_training_step_and_plan_compile_without_graph_breaks():
+def policy_and_batch() -> tuple[VLGAPolicy, dict]:
     policy = tiny_policy()
     batch = policy.processor()(random_batch(2, (64, 96)))
     batch["action_noise"] = torch.randn(2, 6, 2, generator=torch.Generator().manual_seed(1))
+    return policy, batch
+
+
+def compiled(f):
+    """Dynamo's capture is what fails on a graph break; the "eager" backend then runs the captured graph as is,
+    which keeps these tests to Dynamo's cost on a shared CPU."""
+    return torch.compile(f, fullgraph=True, backend="eager")
+
+
+def test_training_step_compiles_without_graph_breaks():
+    policy, batch = policy_and_batch()
 
     def step(b):
         return policy.losses(b, JOINT.active)[0]
 
-    def plan(b):
-        return policy.plan(b)["trajectory"]
-
     results = {}
-    # Dynamo's capture is what fails on a graph break; the "eager" backend then runs the captured graph
-    # as is, which keeps this test to Dynamo's cost on a shared CPU.
-    compiled = lambda f: torch.compile(f, fullgraph=True, backend="eager")  # noqa: E731
     for name, run in (("eager", lambda f: f), ("compiled", compiled)):
         policy.zero_grad()
         torch.manual_seed(2)  # A draws its flow time and noise in the step
         loss = run(step)(batch)
         loss.backward()
         grads = {n: p.grad.clone() for n, p in policy.named_parameters() if p.requires_grad}
-        results[name] = (loss.detach(), grads, run(plan)(batch))
-    (loss_e, grads_e, traj_e), (loss_c, grads_c, traj_c) = results["eager"], results["compiled"]
+        results[name] = (loss.detach(), grads)
+    (loss_e, grads_e), (loss_c, grads_c) = results["eager"], results["compiled"]
     torch.testing.assert_close(loss_c, loss_e, rtol=1e-4, atol=1e-5)
-    torch.testing.assert_close(traj_c, traj_e, rtol=1e-4, atol=1e-5)
     assert grads_c.keys() == grads_e.keys() and len(grads_e) > 0
     for n in grads_e:
         torch.testing.assert_close(grads_c[n], grads_e[n], rtol=1e-3, atol=1e-5, msg=n)
+
+
+def test_plan_compiles_without_graph_breaks():
+    policy, batch = policy_and_batch()
+
+    def plan(b):
+        return policy.plan(b)["trajectory"]
+
+    trajectories = []
+    for run in (lambda f: f, compiled):
+        torch.manual_seed(2)  # the same generator state for both, should anything in plan() draw from it
+        trajectories.append(run(plan)(batch))
+    torch.testing.assert_close(trajectories[1], trajectories[0], rtol=1e-4, atol=1e-5)
