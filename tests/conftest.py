@@ -39,6 +39,16 @@ def with_plugin(installed_plugin, monkeypatch):
     return installed_plugin
 
 
+def pytest_configure(config):
+    """Under pytest-xdist the controller writes the demo set before the workers start: each worker's first test
+    that reads it would otherwise generate the whole set at the same time as the other (a minute of both cores
+    on a fresh clone). Without xdist the first such test generates it, as for a user."""
+    if getattr(config.option, "numprocesses", None) and not hasattr(config, "workerinput"):
+        from vlga.data.synth import demo_root
+
+        demo_root()
+
+
 def pytest_collection_modifyitems(items):
     """Modules marked `long` first (a stable sort keeps every other test in its place): xdist hands modules out
     in collection order, and a long module handed out last would keep one worker busy after the other is done."""
