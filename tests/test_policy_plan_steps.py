@@ -113,3 +113,20 @@ def test_a_planner_without_the_split_plans_as_before():
     torch.testing.assert_close(cached, policy.plan(batch, cached=False)["trajectory"], atol=1e-5, rtol=0)
     with pytest.raises(ValueError, match="needs cached=True and a planner that splits its embed"):
         policy.plan(batch, compile=True)
+
+
+@pytest.mark.parametrize("source, decoded", [("gt", False), ("predicted", True)])
+def test_a_plan_without_prefix_outputs_decodes_p_only_for_the_predicted_status(policy, monkeypatch, source,
+                                                                                 decoded):
+    """``prefix_outputs=False`` (the agent's plan) skips the read-outs the planner does not read: P's stage-2
+    decoder runs only where the status token takes P's predicted ego status; the trajectory is unchanged."""
+    batch = demo(policy)
+    full = policy.plan(batch, ego_status_source=source)
+    assert "perception.ego_status" in full
+    front_end = policy.experts["perception"].front_end
+    calls = []
+    monkeypatch.setattr(front_end, "decode", lambda *a: calls.append(1) or type(front_end).decode(front_end, *a))
+    lean = policy.plan(batch, ego_status_source=source, prefix_outputs=False)
+    assert set(lean) == {"trajectory"}
+    assert len(calls) == decoded
+    torch.testing.assert_close(lean["trajectory"], full["trajectory"], atol=0, rtol=0)

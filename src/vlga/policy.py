@@ -8,7 +8,7 @@ autograd graph. Planning runs every expert but the planner once, then only the p
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -123,15 +123,16 @@ class VLGAPolicy(nn.Module):
         return frozen, names[len(frozen):]
 
     def _run_phase(self, names: list[str], batch: Mapping[str, Any], prefix: KVPrefix | None, keep_kv: bool,
-                   result: RunResult) -> KVPrefix | None:
+                   result: RunResult, reads: Collection[str] | None = None) -> KVPrefix | None:
         """Embed ``names`` in MoT order (each seeing what the experts before it shared and, from earlier phases,
-        read out), run them jointly, read them."""
+        read out), run them jointly, read them (only those in ``reads`` unless it is None)."""
         streams = {}
         for n in names:
             streams[n] = result.streams[n] = self.experts[n].embed(batch, result.upstream())
         out = self.mot(streams, prefix=prefix, keep_kv=keep_kv)
         for n in names:
-            result.outputs[n] = self.experts[n].read(out.hidden[n], streams[n], batch)
+            if reads is None or n in reads:
+                result.outputs[n] = self.experts[n].read(out.hidden[n], streams[n], batch)
         return out.prefix
 
     def run(self, batch: Mapping[str, Any], needed: set[str], split_frozen: bool = True) -> RunResult:
@@ -192,14 +193,16 @@ class VLGAPolicy(nn.Module):
         return total, parts
 
     # --- planning ---------------------------------------------------------------------------------------
-    def _encode(self, names: list[str], batch: Mapping[str, Any]) -> tuple[KVPrefix | None, RunResult]:
+    def _encode(self, names: list[str], batch: Mapping[str, Any], reads: Collection[str] | None = None,
+                ) -> tuple[KVPrefix | None, RunResult]:
         result = RunResult({}, {})
-        prefix = self._run_phase(names, batch, None, keep_kv=True, result=result) if names else None
+        prefix = self._run_phase(names, batch, None, keep_kv=True, result=result, reads=reads) if names else None
         return prefix, result
 
     @torch.no_grad()
     def plan(self, batch: Mapping[str, Any], cached: bool = True, ego_status_source: str | None = None,
-             compile: bool = False, times: dict[str, float] | None = None) -> dict[str, Tensor]:
+             compile: bool = False, times: dict[str, float] | None = None, prefix_outputs: bool = True,
+             ) -> dict[str, Tensor]:
         """Run the planner's ``generate``. With ``cached`` every other expert runs once into an immutable K/V
         prefix and each sampling step runs the planner alone over it; without, each step recomputes them.
         A cached plan whose planner splits its embed (:meth:`Expert.condition`) also builds the steps' mask,
@@ -208,14 +211,17 @@ class VLGAPolicy(nn.Module):
         ``compile``: the steps run :meth:`compile_planning`'s compiled step (built with its defaults on first
         use; the cached, split path only). ``times``: seconds are added to its ``encode`` (the prefix and the
         planner's conditioning), ``mask`` (the steps' mask and positions) and ``steps`` (the sampling loop less
-        ``mask``) entries, the device synchronised at each boundary; leave it None when not measuring."""
+        ``mask``) entries, the device synchronised at each boundary; leave it None when not measuring.
+        Returns the planner's outputs (``trajectory``) and, with ``prefix_outputs``, every other expert's
+        read-out as ``<expert>.<key>``; without, only the read-outs the planner uses run
+        (:meth:`Expert.upstream_reads`: e.g. P's decoder only for the predicted ego status)."""
         planner = self.experts[self.config.planner]
         if ego_status_source is None:
-            return self._plan(batch, cached, compile, times)
+            return self._plan(batch, cached, compile, times, prefix_outputs)
         previous = planner.ego_status_source
         planner.ego_status_source = ego_status_source
         try:
-            return self._plan(batch, cached, compile, times)
+            return self._plan(batch, cached, compile, times, prefix_outputs)
         finally:
             planner.ego_status_source = previous
 
@@ -227,13 +233,14 @@ class VLGAPolicy(nn.Module):
         self._compiled_step = torch.compile(self._sample_step, fullgraph=True, dynamic=False, backend=backend,
                                             **options)
 
-    def _plan(self, batch: Mapping[str, Any], cached: bool, compile: bool,
-              times: dict[str, float] | None) -> dict[str, Tensor]:
+    def _plan(self, batch: Mapping[str, Any], cached: bool, compile: bool, times: dict[str, float] | None,
+              prefix_outputs: bool) -> dict[str, Tensor]:
         name = self.config.planner
         planner = self.experts[name]
         clock = _Clock(times, next(planner.parameters()).device)
         others = [n for n in self.mot.closure({name}) if n != name]
-        prefix, result = self._encode(others, batch)
+        reads = None if prefix_outputs else set(planner.upstream_reads())
+        prefix, result = self._encode(others, batch, reads)
         conditioning = planner.condition(batch, result.upstream()) if cached else None
         clock.lap("encode")
         if conditioning is not None:
@@ -246,7 +253,7 @@ class VLGAPolicy(nn.Module):
         else:
             def step(overrides: Mapping[str, Any]) -> Mapping[str, Tensor]:
                 merged = {**batch, **overrides}
-                pre, res = (prefix, result) if cached else self._encode(others, merged)
+                pre, res = (prefix, result) if cached else self._encode(others, merged, reads)
                 stream = planner.embed(merged, res.upstream())
                 return planner.read(self.mot({name: stream}, prefix=pre).hidden[name], stream, merged)
 
@@ -254,6 +261,8 @@ class VLGAPolicy(nn.Module):
         if generated is None:
             raise ValueError(f"planner '{name}' does not implement generate()")
         clock.lap("steps")
+        if not prefix_outputs:
+            return generated
         return {**{f"{n}.{k}": v for n, o in result.outputs.items() for k, v in o.items()}, **generated}
 
     def _split_step(self, conditioning: Mapping[str, Tensor], prefix: KVPrefix | None, batch: Mapping[str, Any],

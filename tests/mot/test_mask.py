@@ -80,3 +80,32 @@ def test_build_errors_name_the_problem():
         MoT({"u": toy("u"), "p": toy("p", sees=["x"])})
     with pytest.raises(ValueError, match="comes after it"):
         MoT({"p": toy("p", sees=["u"]), "u": toy("u")})
+
+
+def test_dense_mask_equals_the_rules_pair_by_pair():
+    """Random metadata (three patterns, cross-stream sees, padding, segments, a prefix offset) against the
+    rules applied to each (query, key) pair in plain Python."""
+    names = ["u", "p", "g", "a"]
+    sees = {"u": (), "p": ("u",), "g": ("u", "p"), "a": ("u", "g")}
+    patterns = {"u": "causal", "p": "bidirectional", "g": "block_causal", "a": "block_causal"}
+    rules = VisibilityRules.build(names, sees, patterns)
+    gen = torch.Generator().manual_seed(0)
+
+    def meta(n: int) -> TokenMeta:
+        return TokenMeta(torch.randint(0, 4, (2, n), generator=gen), torch.randint(0, 6, (2, n), generator=gen),
+                         torch.randint(0, 3, (2, n), generator=gen), torch.rand(2, n, generator=gen) > 0.2)
+
+    q, k, offset = meta(7), meta(12), 3
+    got = dense_mask(rules, q, k, offset)
+    assert got.shape == (2, 1, 7, 12)
+    for b in range(2):
+        for i in range(7):
+            for j in range(12):
+                qe, ke = names[q.expert[b, i]], names[k.expert[b, j]]
+                if qe == ke:
+                    rule = {"causal": k.order[b, j] <= q.order[b, i], "bidirectional": True,
+                            "block_causal": k.segment[b, j] <= q.segment[b, i]}[patterns[qe]]
+                else:
+                    rule = ke in sees[qe]
+                want = bool(rule and k.valid[b, j]) or j == i + offset
+                assert bool(got[b, 0, i, j]) == want, (b, i, j)

@@ -164,6 +164,10 @@ class ActionExpert(Expert):
         command = F.one_hot(batch[c.command_key].long(), c.num_commands).to(ego.dtype)
         return torch.cat([command, ego], dim=-1)
 
+    def upstream_reads(self) -> tuple[str, ...]:
+        """P's read-out while the status token takes its predicted ego status; no read-out otherwise."""
+        return (self.config.perception_source,) if self.ego_status_source == "predicted" else ()
+
     def embed(self, batch: Mapping[str, Any], upstream: Mapping[str, Mapping[str, Tensor]]) -> Stream:
         """Inference (batch has action_x_t / action_t) embeds them; training samples ε, t and keeps ε, a, x_t, t."""
         c, extras = self.config, {}

@@ -104,6 +104,12 @@ class Expert(nn.Module, ABC):
         re-embeds with :meth:`embed`."""
         return None
 
+    def upstream_reads(self) -> tuple[str, ...]:
+        """The experts whose read-outs (not only the features their embed shares) this expert's inference
+        :meth:`condition` / :meth:`embed` / :meth:`generate` read from ``upstream``; a plan that returns only the
+        planner's outputs runs no other expert's read-out. Default: every expert it sees."""
+        return self.sees
+
     def embed_step(self, conditioning: Mapping[str, Tensor], batch: Mapping[str, Any]) -> Stream:
         """The per-step rest of :meth:`embed`: equals ``embed(batch, upstream)`` for the ``upstream``
         ``conditioning`` came from, ``batch`` carrying the step's overrides. Every step's Stream has the same

@@ -15,6 +15,10 @@ from torch import Tensor
 
 Pattern = Literal["bidirectional", "causal", "block_causal"]
 PATTERN_CODES: dict[str, int] = {"bidirectional": 0, "causal": 1, "block_causal": 2}
+#: Bounds of :func:`visible`'s last visible order / segment: above / below every order and segment id.
+_ALWAYS, _NEVER = torch.iinfo(torch.long).max, torch.iinfo(torch.long).min
+#: Experts one set of rules can hold: :attr:`VisibilityRules.sees_bits` gives each a bit of an int64.
+MAX_EXPERTS = 63
 
 
 @dataclass(frozen=True)
@@ -42,10 +46,13 @@ class TokenMeta:
 
 @dataclass(frozen=True)
 class VisibilityRules:
-    """sees[q, k]: expert q's queries may read expert k's keys (q != k); pattern[e]: code of e's own pattern."""
+    """sees[q, k]: expert q's queries may read expert k's keys (q != k); pattern[e]: code of e's own pattern;
+    sees_bits[q]: sees[q] as the bits of one integer (bit k for expert k), which :func:`visible` tests with one
+    bitwise and instead of indexing a table by (query, key) pairs."""
 
     sees: Tensor  # (E, E) bool
     pattern: Tensor  # (E,) long
+    sees_bits: Tensor  # (E,) long
 
     @staticmethod
     def build(names: list[str], sees: dict[str, tuple[str, ...]], patterns: dict[str, str]) -> "VisibilityRules":
@@ -60,21 +67,32 @@ class VisibilityRules:
                     raise ValueError(f"experts.{q}.config.sees: '{q}' lists itself; its own visibility is set "
                                      "by 'pattern'")
                 table[index[q], index[k]] = True
+        if len(names) > MAX_EXPERTS:
+            raise ValueError(f"experts: at most {MAX_EXPERTS} experts ({len(names)} configured)")
         codes = torch.tensor([PATTERN_CODES[patterns[n]] for n in names], dtype=torch.long)
-        return VisibilityRules(table, codes)
+        bits = (table.long() << torch.arange(len(names))).sum(dim=1)
+        return VisibilityRules(table, codes, bits)
 
     def to(self, device: torch.device) -> "VisibilityRules":
-        return VisibilityRules(self.sees.to(device), self.pattern.to(device))
+        return VisibilityRules(self.sees.to(device), self.pattern.to(device), self.sees_bits.to(device))
 
 
 def visible(rules: VisibilityRules, q_expert: Tensor, q_order: Tensor, q_segment: Tensor,
             k_expert: Tensor, k_order: Tensor, k_segment: Tensor, k_valid: Tensor) -> Tensor:
-    """Broadcasting rule: True where the query may attend to the key."""
-    same = q_expert == k_expert
+    """Broadcasting rule: True where the query may attend to the key.
+
+    Inside its own stream a query sees keys up to its last visible order (causal: its own order; bidirectional:
+    every order) or segment (block_causal: its own segment). The per-query parts are folded into those two
+    bounds before meeting the keys, so the dense (Nq × Nk) mask costs two comparisons there, not six; across
+    streams the query's row of ``sees`` is one integer tested at the key's bit."""
     code = rules.pattern[q_expert]
-    internal = (code == 0) | ((code == 1) & (k_order <= q_order)) | ((code == 2) & (k_segment <= q_segment))
-    cross = rules.sees[q_expert, k_expert]
-    return torch.where(same, internal, cross) & k_valid
+    last_order = torch.where(code == 1, q_order, torch.where(code == 0, _ALWAYS, _NEVER))
+    last_segment = torch.where(code == 2, q_segment, _NEVER)
+    internal = (k_order <= last_order) | (k_segment <= last_segment)
+    same = q_expert == k_expert
+    cross = (rules.sees_bits[q_expert] & (1 << k_expert)) != 0  # rules.sees[q_expert, k_expert]
+    # Bitwise rather than torch.where: several times faster on a dense boolean mask, the same values.
+    return ((same & internal) | (~same & cross)) & k_valid
 
 
 def dense_mask(rules: VisibilityRules, q: TokenMeta, k: TokenMeta, self_offset: int) -> Tensor:
@@ -85,9 +103,8 @@ def dense_mask(rules: VisibilityRules, q: TokenMeta, k: TokenMeta, self_offset: 
     """
     allowed = visible(rules, q.expert[:, :, None], q.order[:, :, None], q.segment[:, :, None],
                       k.expert[:, None, :], k.order[:, None, :], k.segment[:, None, :], k.valid[:, None, :])
-    qi = torch.arange(q.length, device=allowed.device)[:, None] + self_offset
-    ki = torch.arange(k.length, device=allowed.device)[None, :]
-    return (allowed | (qi == ki)).unsqueeze(1)
+    allowed.diagonal(offset=self_offset, dim1=1, dim2=2).fill_(True)
+    return allowed.unsqueeze(1)
 
 
 def flex_block_mask(rules: VisibilityRules, q: TokenMeta, k: TokenMeta, self_offset: int):
