@@ -116,17 +116,17 @@ def test_a_planner_without_the_split_plans_as_before():
 
 
 @pytest.mark.parametrize("source, decoded", [("gt", False), ("predicted", True)])
-def test_a_plan_without_prefix_outputs_decodes_p_only_for_the_predicted_status(policy, monkeypatch, source,
-                                                                                 decoded):
-    """``prefix_outputs=False`` (the agent's plan) skips the read-outs the planner does not read: P's stage-2
-    decoder runs only where the status token takes P's predicted ego status; the trajectory is unchanged."""
+def test_the_agents_lean_plan_decodes_p_only_for_the_predicted_status(policy, monkeypatch, source, decoded):
+    """The agent's plan: ``prefix_outputs=False`` skips the read-outs the planner does not read (P's stage-2
+    decoder runs only where the status token takes P's predicted ego status), ``split_attention`` runs the
+    prefix's attention per expert; the trajectory is unchanged."""
     batch = demo(policy)
     full = policy.plan(batch, ego_status_source=source)
     assert "perception.ego_status" in full
     front_end = policy.experts["perception"].front_end
     calls = []
     monkeypatch.setattr(front_end, "decode", lambda *a: calls.append(1) or type(front_end).decode(front_end, *a))
-    lean = policy.plan(batch, ego_status_source=source, prefix_outputs=False)
+    lean = policy.plan(batch, ego_status_source=source, prefix_outputs=False, split_attention=True)
     assert set(lean) == {"trajectory"}
     assert len(calls) == decoded
-    torch.testing.assert_close(lean["trajectory"], full["trajectory"], atol=0, rtol=0)
+    torch.testing.assert_close(lean["trajectory"], full["trajectory"], atol=1e-5, rtol=0)

@@ -123,13 +123,15 @@ class VLGAPolicy(nn.Module):
         return frozen, names[len(frozen):]
 
     def _run_phase(self, names: list[str], batch: Mapping[str, Any], prefix: KVPrefix | None, keep_kv: bool,
-                   result: RunResult, reads: Collection[str] | None = None) -> KVPrefix | None:
+                   result: RunResult, reads: Collection[str] | None = None, split_rows: bool = False,
+                   ) -> KVPrefix | None:
         """Embed ``names`` in MoT order (each seeing what the experts before it shared and, from earlier phases,
-        read out), run them jointly, read them (only those in ``reads`` unless it is None)."""
+        read out), run them jointly (``split_rows``: :meth:`MoT.prepare`'s), read them (only those in ``reads``
+        unless it is None)."""
         streams = {}
         for n in names:
             streams[n] = result.streams[n] = self.experts[n].embed(batch, result.upstream())
-        out = self.mot(streams, prefix=prefix, keep_kv=keep_kv)
+        out = self.mot(streams, prefix=prefix, keep_kv=keep_kv, split_rows=split_rows)
         for n in names:
             if reads is None or n in reads:
                 result.outputs[n] = self.experts[n].read(out.hidden[n], streams[n], batch)
@@ -194,15 +196,16 @@ class VLGAPolicy(nn.Module):
 
     # --- planning ---------------------------------------------------------------------------------------
     def _encode(self, names: list[str], batch: Mapping[str, Any], reads: Collection[str] | None = None,
-                ) -> tuple[KVPrefix | None, RunResult]:
+                split_rows: bool = False) -> tuple[KVPrefix | None, RunResult]:
         result = RunResult({}, {})
-        prefix = self._run_phase(names, batch, None, keep_kv=True, result=result, reads=reads) if names else None
+        prefix = (self._run_phase(names, batch, None, keep_kv=True, result=result, reads=reads, split_rows=split_rows)
+                  if names else None)
         return prefix, result
 
     @torch.no_grad()
     def plan(self, batch: Mapping[str, Any], cached: bool = True, ego_status_source: str | None = None,
              compile: bool = False, times: dict[str, float] | None = None, prefix_outputs: bool = True,
-             ) -> dict[str, Tensor]:
+             split_attention: bool = False) -> dict[str, Tensor]:
         """Run the planner's ``generate``. With ``cached`` every other expert runs once into an immutable K/V
         prefix and each sampling step runs the planner alone over it; without, each step recomputes them.
         A cached plan whose planner splits its embed (:meth:`Expert.condition`) also builds the steps' mask,
@@ -214,14 +217,18 @@ class VLGAPolicy(nn.Module):
         ``mask``) entries, the device synchronised at each boundary; leave it None when not measuring.
         Returns the planner's outputs (``trajectory``) and, with ``prefix_outputs``, every other expert's
         read-out as ``<expert>.<key>``; without, only the read-outs the planner uses run
-        (:meth:`Expert.upstream_reads`: e.g. P's decoder only for the predicted ego status)."""
+        (:meth:`Expert.upstream_reads`: e.g. P's decoder only for the predicted ego status).
+        ``split_attention``: the prefix's attention runs per expert over only the keys it sees, unmasked where
+        it sees all of them or the causal triangle (:meth:`AttentionPlan.split_rows`: equal up to float
+        summation order; it reads the mask on the host, so such a plan neither traces nor compiles as one
+        graph; the closed-loop agent's eager plan sets it)."""
         planner = self.experts[self.config.planner]
         if ego_status_source is None:
-            return self._plan(batch, cached, compile, times, prefix_outputs)
+            return self._plan(batch, cached, compile, times, prefix_outputs, split_attention)
         previous = planner.ego_status_source
         planner.ego_status_source = ego_status_source
         try:
-            return self._plan(batch, cached, compile, times, prefix_outputs)
+            return self._plan(batch, cached, compile, times, prefix_outputs, split_attention)
         finally:
             planner.ego_status_source = previous
 
@@ -234,13 +241,13 @@ class VLGAPolicy(nn.Module):
                                             **options)
 
     def _plan(self, batch: Mapping[str, Any], cached: bool, compile: bool, times: dict[str, float] | None,
-              prefix_outputs: bool) -> dict[str, Tensor]:
+              prefix_outputs: bool, split_attention: bool) -> dict[str, Tensor]:
         name = self.config.planner
         planner = self.experts[name]
         clock = _Clock(times, next(planner.parameters()).device)
         others = [n for n in self.mot.closure({name}) if n != name]
         reads = None if prefix_outputs else set(planner.upstream_reads())
-        prefix, result = self._encode(others, batch, reads)
+        prefix, result = self._encode(others, batch, reads, split_attention)
         conditioning = planner.condition(batch, result.upstream()) if cached else None
         clock.lap("encode")
         if conditioning is not None:
@@ -253,7 +260,7 @@ class VLGAPolicy(nn.Module):
         else:
             def step(overrides: Mapping[str, Any]) -> Mapping[str, Tensor]:
                 merged = {**batch, **overrides}
-                pre, res = (prefix, result) if cached else self._encode(others, merged, reads)
+                pre, res = (prefix, result) if cached else self._encode(others, merged, reads, split_attention)
                 stream = planner.embed(merged, res.upstream())
                 return planner.read(self.mot({name: stream}, prefix=pre).hidden[name], stream, merged)
 

@@ -2,9 +2,11 @@
 
 import warnings
 
+import pytest
 import torch
 
 from toy import batch, run, vlga_like
+from vlga.mot.mask import VisibilityRules
 
 
 def test_flex_equals_sdpa():
@@ -16,3 +18,27 @@ def test_flex_equals_sdpa():
         got, want = run(flex, b), run(sdpa, b)
     for n in want:
         torch.testing.assert_close(got[n], want[n], atol=1e-5, rtol=1e-5)
+
+
+@pytest.mark.parametrize("padded", [False, True])
+def test_rows_split_by_stream_equal_one_masked_call(padded):
+    """split_rows: U (causal) over its own keys without a mask, P / G over the keys before them without one,
+    A (sees not P) under its rows of the mask; padding in U keeps masks where it hides keys. Equal outputs."""
+    mot = vlga_like()
+    mot.experts["a"].config.sees = ["u", "g"]  # A skips P: its rows are neither all True nor causal
+    mot.rules = VisibilityRules.build(mot.names, {n: e.sees for n, e in mot.experts.items()},
+                                      {n: e.pattern for n, e in mot.experts.items()})
+    b = batch(4)
+    if not padded:
+        b["u_valid"] = torch.ones_like(b["u_valid"])
+    with torch.no_grad():
+        streams = {n: e.embed(b, {}) for n, e in mot.experts.items()}
+        call = mot.prepare(streams, split_rows=True)
+        want, got = mot(streams).hidden, mot(streams, plan=call).hidden
+    blocks = [(x.start, x.stop, x.keys, x.mask is None, x.causal) for x in call.attention.blocks]
+    # U rows see keys 0..5, P rows 0..9, G rows 0..14, A rows all 18 (its own keys come last)
+    first = [(0, 6, 6, True, True)] if not padded else [(0, 6, 6, False, False)]
+    full_p_g = [(6, 10, 10, not padded, False), (10, 15, 15, not padded, False)]
+    assert blocks == first + full_p_g + [(15, 18, 18, False, False)]
+    for n in want:
+        torch.testing.assert_close(got[n], want[n], atol=1e-6, rtol=1e-5)

@@ -51,7 +51,8 @@ class CheckpointPlanner:
             batch = {**batch, "images": images.float().div(255.0)}
         source = AGENT_EGO_SOURCES[ego_status_source]
         return self.policy.plan(self.processor(batch), ego_status_source=source, compile=self.compile,
-                                times=self.times, prefix_outputs=False)["trajectory"].float()
+                                times=self.times, prefix_outputs=False,
+                                split_attention=True)["trajectory"].float()
 
 
 def load_planner(config_path: str | None, checkpoint: str, device: torch.device | str = "cpu",

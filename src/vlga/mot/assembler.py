@@ -148,10 +148,13 @@ class MoT(nn.Module):
         return [n for n in self.names if n in out]
 
     # --- running --------------------------------------------------------------------------------------
-    def prepare(self, streams: Mapping[str, Stream], prefix: KVPrefix | None = None) -> CallPlan:
+    def prepare(self, streams: Mapping[str, Stream], prefix: KVPrefix | None = None, split_rows: bool = False,
+                ) -> CallPlan:
         """Check ``streams`` against ``prefix`` and build what a call needs besides the tokens: the mask, the
         positions and their RoPE tables. It reads only the streams' metadata (valid, segment, position ids,
-        lengths, dtype), so one plan serves every call whose streams share it (the sampling steps)."""
+        lengths, dtype), so one plan serves every call whose streams share it (the sampling steps).
+        ``split_rows``: attention per stream over only the keys it sees (:meth:`AttentionPlan.split_rows`;
+        reads the mask on the host, so eager inference only)."""
         names = [n for n in self.names if n in streams]
         if len(names) != len(streams):
             raise KeyError(f"streams for unknown experts: {sorted(set(streams) - set(self.names))}")
@@ -180,16 +183,18 @@ class MoT(nn.Module):
         attention = AttentionPlan.build(self.config.attention_backend, self.rules.to(device), q_meta, k_meta, offset)
         cos, sin = self.rope(torch.cat(positions, dim=2), ref.dtype)
         lengths = tuple(streams[n].tokens.shape[1] for n in names)
+        if split_rows:
+            attention = attention.split_rows(lengths)
         return CallPlan(tuple(names), lengths, attention, cos.split(lengths, dim=1), sin.split(lengths, dim=1),
                         k_meta, next_pos, prefix.experts if prefix is not None else ())
 
     def forward(self, streams: Mapping[str, Stream], prefix: KVPrefix | None = None,
-                keep_kv: bool = False, plan: CallPlan | None = None) -> MoTOutput:
+                keep_kv: bool = False, plan: CallPlan | None = None, split_rows: bool = False) -> MoTOutput:
         """Run the experts in ``streams`` jointly over ``prefix``; returns each one's final hidden states.
         ``plan``: :meth:`prepare`'s result for streams with this call's metadata and this prefix (built here
-        when None)."""
+        when None, with ``split_rows``)."""
         if plan is None:
-            plan = self.prepare(streams, prefix)
+            plan = self.prepare(streams, prefix, split_rows)
         names, lengths = plan.names, plan.lengths
         hidden = {n: streams[n].tokens for n in names}
         keys, values = [], []
