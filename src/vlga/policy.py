@@ -126,8 +126,8 @@ class VLGAPolicy(nn.Module):
                    result: RunResult, reads: Collection[str] | None = None, split_rows: bool = False,
                    ) -> KVPrefix | None:
         """Embed ``names`` in MoT order (each seeing what the experts before it shared and, from earlier phases,
-        read out), run them jointly (``split_rows``: :meth:`MoT.prepare`'s), read them (only those in ``reads``
-        unless it is None)."""
+        read out), run them jointly (``split_rows``: :meth:`MoT.prepare`'s), read them (only those in
+        ``reads`` unless it is None)."""
         streams = {}
         for n in names:
             streams[n] = result.streams[n] = self.experts[n].embed(batch, result.upstream())
@@ -198,9 +198,9 @@ class VLGAPolicy(nn.Module):
     def _encode(self, names: list[str], batch: Mapping[str, Any], reads: Collection[str] | None = None,
                 split_rows: bool = False) -> tuple[KVPrefix | None, RunResult]:
         result = RunResult({}, {})
-        prefix = (self._run_phase(names, batch, None, keep_kv=True, result=result, reads=reads, split_rows=split_rows)
-                  if names else None)
-        return prefix, result
+        if not names:
+            return None, result
+        return self._run_phase(names, batch, None, True, result, reads, split_rows), result
 
     @torch.no_grad()
     def plan(self, batch: Mapping[str, Any], cached: bool = True, ego_status_source: str | None = None,

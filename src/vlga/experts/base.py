@@ -106,8 +106,8 @@ class Expert(nn.Module, ABC):
 
     def upstream_reads(self) -> tuple[str, ...]:
         """The experts whose read-outs (not only the features their embed shares) this expert's inference
-        :meth:`condition` / :meth:`embed` / :meth:`generate` read from ``upstream``; a plan that returns only the
-        planner's outputs runs no other expert's read-out. Default: every expert it sees."""
+        :meth:`condition` / :meth:`embed` / :meth:`generate` read from ``upstream``; a plan that returns only
+        the planner's outputs runs no other expert's read-out. Default: every expert it sees."""
         return self.sees
 
     def embed_step(self, conditioning: Mapping[str, Tensor], batch: Mapping[str, Any]) -> Stream:

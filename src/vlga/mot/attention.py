@@ -18,8 +18,8 @@ Backend = Literal["sdpa", "flex"]
 
 @dataclass(frozen=True)
 class RowBlock:
-    """Query rows [start, stop) attend over keys [0, keys) only: under ``mask`` (B, 1, stop - start, keys) bool,
-    or, with no mask, causally (row i sees keys 0 … i) when ``causal``, else every one of those keys."""
+    """Query rows [start, stop) attend over keys [0, keys) only: under ``mask`` (B, 1, stop - start, keys)
+    bool, or, with no mask, causally (row i sees keys 0 … i) when ``causal``, else every one of those keys."""
 
     start: int
     stop: int
@@ -46,11 +46,12 @@ class AttentionPlan:
         raise ValueError(f"attention_backend: unknown '{backend}' (choose 'sdpa' or 'flex')")
 
     def split_rows(self, lengths: Sequence[int]) -> AttentionPlan:
-        """The sdpa mask split into row blocks of ``lengths`` (the query streams): each attends over the keys up
-        to the last one any of its rows sees, without a mask where that part of the mask is all True or exactly
-        the causal triangle. The same attention with less work (a causal U skips half its keys; P and G, which
-        see everything before them, need no mask), equal up to float summation order. Reads the mask on the
-        host (a sync, and not traceable): for eager inference. flex: unchanged (its block mask already skips)."""
+        """The sdpa mask split into row blocks of ``lengths`` (the query streams): each attends over the keys
+        up to the last one any of its rows sees, without a mask where that part of the mask is all True or
+        exactly the causal triangle. The same attention with less work (a causal U skips half its keys; P and
+        G, which see everything before them, need no mask), equal up to float summation order. Reads the mask
+        on the host (a sync, and not traceable): for eager inference. flex: unchanged (its block mask already
+        skips)."""
         if self.backend != "sdpa":
             return self
         blocks, start = [], 0
@@ -70,9 +71,9 @@ class AttentionPlan:
         q, k = q.to(v.dtype), k.to(v.dtype)
         gqa = q.shape[1] != k.shape[1]
         if self.blocks is not None:
-            return torch.cat([F.scaled_dot_product_attention(q[:, :, b.start:b.stop], k[:, :, :b.keys],
-                                                             v[:, :, :b.keys], attn_mask=b.mask, is_causal=b.causal,
-                                                             enable_gqa=gqa) for b in self.blocks], dim=2)
+            return torch.cat([F.scaled_dot_product_attention(
+                q[:, :, b.start:b.stop], k[:, :, :b.keys], v[:, :, :b.keys], attn_mask=b.mask, is_causal=b.causal,
+                enable_gqa=gqa) for b in self.blocks], dim=2)
         if self.backend == "sdpa":
             return F.scaled_dot_product_attention(q, k, v, attn_mask=self.mask, enable_gqa=gqa)
         return _flex(q.is_cuda)(q, k, v, block_mask=self.mask, enable_gqa=gqa)

@@ -47,8 +47,8 @@ class TokenMeta:
 @dataclass(frozen=True)
 class VisibilityRules:
     """sees[q, k]: expert q's queries may read expert k's keys (q != k); pattern[e]: code of e's own pattern;
-    sees_bits[q]: sees[q] as the bits of one integer (bit k for expert k), which :func:`visible` tests with one
-    bitwise and instead of indexing a table by (query, key) pairs."""
+    sees_bits[q]: sees[q] as the bits of one integer (bit k for expert k), which :func:`visible` tests with
+    one bitwise and instead of indexing a table by (query, key) pairs."""
 
     sees: Tensor  # (E, E) bool
     pattern: Tensor  # (E,) long
@@ -81,17 +81,17 @@ def visible(rules: VisibilityRules, q_expert: Tensor, q_order: Tensor, q_segment
             k_expert: Tensor, k_order: Tensor, k_segment: Tensor, k_valid: Tensor) -> Tensor:
     """Broadcasting rule: True where the query may attend to the key.
 
-    Inside its own stream a query sees keys up to its last visible order (causal: its own order; bidirectional:
-    every order) or segment (block_causal: its own segment). The per-query parts are folded into those two
-    bounds before meeting the keys, so the dense (Nq × Nk) mask costs two comparisons there, not six; across
-    streams the query's row of ``sees`` is one integer tested at the key's bit."""
+    Inside its own stream a query sees keys up to its last visible order (causal: its own order;
+    bidirectional: every order) or segment (block_causal: its own segment). The per-query parts are folded
+    into those two bounds before meeting the keys, so the dense (Nq × Nk) mask costs two comparisons there,
+    not six; across streams the query's row of ``sees`` is one integer tested at the key's bit."""
     code = rules.pattern[q_expert]
     last_order = torch.where(code == 1, q_order, torch.where(code == 0, _ALWAYS, _NEVER))
     last_segment = torch.where(code == 2, q_segment, _NEVER)
     internal = (k_order <= last_order) | (k_segment <= last_segment)
     same = q_expert == k_expert
     cross = (rules.sees_bits[q_expert] & (1 << k_expert)) != 0  # rules.sees[q_expert, k_expert]
-    # Bitwise rather than torch.where: several times faster on a dense boolean mask, the same values.
+    # Bitwise rather than torch.where, which is slower on a dense boolean mask; the same values.
     return ((same & internal) | (~same & cross)) & k_valid
 
 
