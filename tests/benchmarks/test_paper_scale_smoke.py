@@ -10,6 +10,8 @@ import torch
 
 from vlga.policy import VLGAPolicy, load_policy_config
 
+pytestmark = pytest.mark.long
+
 BENCHMARKS = Path(__file__).parents[2] / "benchmarks"
 
 

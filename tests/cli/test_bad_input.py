@@ -20,6 +20,8 @@ import torch
 
 from vlga.cli import main
 
+pytestmark = pytest.mark.long
+
 
 def _mini_dataset_class():
     """tests/data's hand-built nuScenes writer, loaded by path: putting tests/data on sys.path would shadow

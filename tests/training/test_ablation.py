@@ -12,6 +12,8 @@ from vlga.metrics import METRIC_KEYS
 from vlga.metrics.evaluation import PLANNERS, Evaluation, SampleErrors
 from vlga.training.ablation import ROWS, AblationConfig, ablation_tables, plan_seed, run_ablation, summarize
 
+pytestmark = pytest.mark.long
+
 #: One step per stage, no validation, 1 test batch of 2 (2 val samples; the joint stage's own batches are 4).
 QUICK = ["--trainer.max_epochs", "1", "--trainer.limit_train_batches", "1", "--trainer.limit_val_batches", "0",
          "--trainer.limit_test_batches", "1", "--data.batch_size", "2", "--trainer.enable_progress_bar", "false",

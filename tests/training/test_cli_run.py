@@ -14,6 +14,8 @@ from safetensors.torch import load_file
 from conftest import CONFIGS, fast
 from vlga.cli import main
 
+pytestmark = pytest.mark.long
+
 
 @pytest.fixture(scope="module")
 def fitted_once(tmp_path_factory) -> Path:

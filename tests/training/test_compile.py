@@ -1,11 +1,14 @@
 """The joint training step and plan() compile as one graph each (torch.compile(fullgraph=True): no graph
 break, so no tokenizer or host sync inside) and agree with eager execution."""
 
+import pytest
 import torch
 
 from test_traceable import JOINT, shape_only_config
 from vlga.data.random_batch import random_batch
 from vlga.policy import VLGAPolicy
+
+pytestmark = pytest.mark.long
 
 
 #: tiny.yaml with one block per stack: Dynamo's capture costs per traced op, and the second block of a stack

@@ -20,6 +20,8 @@ from torch.nn.parallel import DistributedDataParallel
 # No conftest import: a spawned rank imports this file, and there `conftest` may name tests/conftest.py.
 from test_sharding import HALF, WORLD, assert_same, build, fixed_draws, halves, whole
 
+pytestmark = pytest.mark.long
+
 
 def gradients(policy) -> dict[str, torch.Tensor]:
     return {n: p.grad.clone() for n, p in policy.named_parameters() if p.requires_grad}

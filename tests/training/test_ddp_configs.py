@@ -20,11 +20,14 @@ import shutil
 from datetime import timedelta
 from pathlib import Path
 
+import pytest
 import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
 from vlga.experts.action import ActionExpert
+
+pytestmark = pytest.mark.long
 
 CONFIGS = Path(__file__).parents[2] / "configs"
 WORLD, STEPS = 2, 2

@@ -10,11 +10,14 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 import torch
 
 from vlga.cli import main
 from vlga.policy import VLGAPolicy
 from vlga.training import checkpointing
+
+pytestmark = pytest.mark.long
 
 RUN = ["fit", "--config", "configs/geometry_stage.yaml", "--trainer.limit_train_batches", "3",
        "--trainer.limit_val_batches", "0", "--trainer.enable_progress_bar", "false",

@@ -31,6 +31,8 @@ from vlga.policy import VLGAPolicy, load_policy_config
 from vlga.sharding import shard_policy
 from vlga.training.stage import Stage
 
+pytestmark = pytest.mark.long
+
 TINY = Path(__file__).parents[2] / "configs" / "model" / "tiny.yaml"
 WORLD, HALF, SEED, MOMENTUM = 2, 2, 0, 0.3
 

@@ -12,6 +12,8 @@ from vlga.data.random_batch import random_batch
 from vlga.policy import VLGAPolicy, load_policy_config, without_weights
 from vlga.training.stage import Stage
 
+pytestmark = pytest.mark.long
+
 MODELS = Path(__file__).parents[2] / "configs/model"
 JOINT = Stage({"action.flow": 1.0, "geometry.pointmap": 0.1}, ["geometry.*", "action.*"])
 

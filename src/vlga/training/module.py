@@ -182,9 +182,11 @@ class VLGAModule(pl.LightningModule):
     # --- evaluation -----------------------------------------------------------------------------------
     def plan(self, batch: dict[str, Any], ego_status_source: str = "gt", draw: int = 0) -> torch.Tensor:
         """(B, 6, 2) planned waypoints, metres, current LIDAR_TOP frame, from the initial noise of key
-        (eval_seed, sample token, draw)."""
+        (eval_seed, sample token, draw). Only the read-outs the planner uses run (P's decoder for the predicted
+        ego status), as in the closed-loop agent."""
         noise = keyed_noise(self.eval_seed, batch["sample_token"], draw).to(self.device)
-        return self.policy.plan({**batch, "action_noise": noise}, ego_status_source=ego_status_source)["trajectory"]
+        return self.policy.plan({**batch, "action_noise": noise}, ego_status_source=ego_status_source,
+                                prefix_outputs=False)["trajectory"]
 
     def on_test_start(self) -> None:
         # After the checkpoint (float) is restored and the EMA callback swapped its weights in.
