@@ -18,8 +18,8 @@ from vlga.data.sample import SampleConfig
 from vlga.data.synth import SynthConfig, generate
 from vlga.data.synth.render import render_camera, road_polygons
 from vlga.data.synth.rig import cameras
-from vlga.data.synth.world import CLEARANCE_M, DEBRIS_CATEGORY, DEBRIS_WLH_RANGE_M, EGO_FRONT_M, LANE_WIDTH_M, \
-    STOP_GAP_RANGE_M
+from vlga.data.synth.world import CLEARANCE_M, DEBRIS_BRAKE_MPS2, DEBRIS_CATEGORY, DEBRIS_WLH_RANGE_M, EGO_FRONT_M, \
+    LANE_WIDTH_M, STOP_GAP_RANGE_M
 from vlga.data.synth.writer import KEYFRAME_PERIOD_S, scene_scenario, synth_config
 from vlga.data.tables import NuScenesTables
 
@@ -57,6 +57,47 @@ def test_debris_position_decides_going_nudging_or_halting(seed):
             assert ego.swerve_offset_m == pytest.approx(shift)
             # stop_or_go debris is well clear of the ego's path or blocks it: never a nudge
             assert kind == "debris_nudge" or shift == 0.0
+
+
+def _speed(ego, t_s, dt_s=0.1):
+    """Central-difference speed (m/s) of the scripted ego at times ``t_s``."""
+    return (ego.s_at(t_s + dt_s) - ego.s_at(t_s - dt_s)) / (2 * dt_s)
+
+
+def _status_brakes(ego, t_s, dt_s=0.1):
+    """Whether the ego status at ``t_s`` shows braking: its acceleration over the neighbouring 10 Hz sweeps (as
+    vlga.data.ego computes it) below -0.5 m/s^2."""
+    return (ego.s_at(t_s + dt_s) - 2 * ego.s_at(t_s) + ego.s_at(t_s - dt_s)) / dt_s**2 < -0.5
+
+
+def _check_stop(ego, decel_mps2):
+    """The scripted ego cruises at v0 up to the braking point a constant ``decel_mps2`` stop needs (v0^2 / 2a
+    metres short of stop_s_m), slows at exactly that rate and then stands at stop_s_m for good."""
+    v0 = ego.v0_mps
+    onset = (ego.stop_s_m - v0**2 / (2 * decel_mps2)) / v0
+    cruise = np.linspace(0.0, onset - 0.11, 50)
+    np.testing.assert_allclose(_speed(ego, cruise), v0, rtol=1e-9)
+    braking = np.linspace(onset + 0.11, onset + v0 / decel_mps2 - 0.11, 20)
+    np.testing.assert_allclose(_speed(ego, braking), v0 - decel_mps2 * (braking - onset), atol=1e-9)
+    np.testing.assert_allclose(ego.s_at(onset + v0 / decel_mps2 + np.array([0.0, 0.5, 5.0])), ego.stop_s_m,
+                               atol=1e-9)
+
+
+def test_a_debris_halt_is_a_late_emergency_stop_and_a_parked_cars_is_not():
+    """Debris: an emergency stop (5-8 m/s^2), so the ego status shows it for at most 1.7 s (v0 <= 8.5 m/s)
+    of the 3 s horizon; the parked car of stop_or_go keeps the 2.5 m/s^2 of every other halt."""
+    assert 5.0 <= DEBRIS_BRAKE_MPS2 <= 8.0
+    checked = {"debris_stop_or_go": 0, "stop_or_go": 0}
+    for seed in range(12):
+        for kinds in (KINDS, ("stop_or_go", "nudge")):
+            for index in range(2):
+                scenario = scene_scenario(_config(seed, kinds=kinds), index)
+                if scenario.ego.stop_s_m is None:
+                    continue
+                debris = scenario.kind == "debris_stop_or_go"
+                _check_stop(scenario.ego, DEBRIS_BRAKE_MPS2 if debris else 2.5)
+                checked[scenario.kind] += 1
+    assert min(checked.values()) >= 3, checked
 
 
 @pytest.fixture(scope="module")
@@ -150,8 +191,19 @@ def test_the_overlay_is_the_positive_control_world():
     assert data["collision_categories"] == [DEBRIS_CATEGORY]
     val = [scene_scenario(synth, i) for i in range(synth.num_scenes - synth.val_scenes, synth.num_scenes)]
     assert len(val) * synth.keyframes_per_scene >= 300
-    # The 16 val scenes cycle twice through the 8 kinds, 5 of them with debris; several halt behind it for good,
+    # The 16 val scenes cycle once through the 16 kinds, 13 of them with debris; several halt behind it for good,
     # others drive on past it.
-    assert len(val) == 16 and sum(s.kind.startswith("debris") for s in val) == 10
-    halts = [s.kind for s in val if s.ego.stop_s_m is not None]
-    assert halts.count("debris_stop_or_go") >= 4 and len(halts) < [s.kind for s in val].count("debris_stop_or_go")
+    assert len(val) == 16 and sum(s.kind.startswith("debris") for s in val) == 13
+    assert [s.kind for s in val] == list(synth.kinds)
+    halts = [s for s in val if s.ego.stop_s_m is not None]
+    assert len(halts) >= 4 and len(halts) < [s.kind for s in val].count("debris_stop_or_go")
+    # In most val keyframes whose 3 s future holds the halt (the ego still moves and is slower 3 s on) the ego
+    # status does not show it yet.
+    times = np.arange(synth.keyframes_per_scene) * KEYFRAME_PERIOD_S
+    holds = shown = 0
+    for scenario in halts:
+        ego = scenario.ego
+        ahead = (_speed(ego, times) > 0.1) & (_speed(ego, times + 3.0) < ego.v0_mps - 0.1)
+        holds += int(ahead.sum())
+        shown += int((ahead & _status_brakes(ego, times)).sum())
+    assert shown < holds / 3, (shown, holds)

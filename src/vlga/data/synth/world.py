@@ -176,6 +176,10 @@ EGO_FRONT_M = LIDAR_TRANSLATION_M[0] + EGO_CENTRE_AHEAD_M + EGO_LENGTH_M / 2
 STOP_GAP_M, STOP_GAP_RANGE_M = 6.0, (1.0, 5.0)
 #: A scaled vehicle longer than this is annotated as a truck.
 TRUCK_LENGTH_M = 6.0
+#: A halt behind debris is an emergency stop, late and hard, where every other halt brakes at Ego's 2.5 m/s^2:
+#: it brakes for v0 / 6 = 0.8-1.4 s, so in most keyframes whose 3 s future holds the halt the ego status still
+#: cruises and only the scene shows the debris (issue #29: at 2.5 m/s^2 the status announced two thirds).
+DEBRIS_BRAKE_MPS2 = 6.0
 
 
 def _scaled(size: tuple[float, float, float], factor: float) -> tuple[float, float, float]:
@@ -219,7 +223,8 @@ def make_scenario(
     ego shifts left by exactly what keeps CLEARANCE_M from its near side (none when it does not intrude);
     stop_or_go: the car stands either clear of the ego's path (it drives on) or so far into the lane that no
     nudge within the lane keeps CLEARANCE_M (it halts behind it), so its lateral position decides;
-    debris_nudge / debris_stop_or_go: the same with a static debris box (DEBRIS_WLH_RANGE_M) in the car's place.
+    debris_nudge / debris_stop_or_go: the same with a static debris box (DEBRIS_WLH_RANGE_M) in the car's place,
+    a halt behind it braking at DEBRIS_BRAKE_MPS2.
     ``obstacle_scale`` scales those obstacle cars; ``random_layout`` draws the obstacle's distance, the stop
     gap (front bumper to the car's rear), the truck's size and the kerb cars' sizes and offsets. With neither (the default world) the random
     draws are exactly those of the five original kinds.
@@ -267,7 +272,8 @@ def make_scenario(
             agents.append(Agent("parked_car", category, size, obstacle_s, near_side - size[0] / 2, 0.0,
                                 depart_t_s=duration_s + 1.0, depart_speed_mps=v0))
         shift, halt = parked_car_response(near_side)
-        ego = Ego(v0, stop_s_m=stop_behind(size[1])) if halt else \
+        brake = DEBRIS_BRAKE_MPS2 if debris else Ego.brake_mps2
+        ego = Ego(v0, stop_s_m=stop_behind(size[1]), brake_mps2=brake) if halt else \
             Ego(v0, swerve_center_s_m=obstacle_s, swerve_offset_m=shift, swerve_ramp_m=12.0,
                 swerve_hold_m=size[1] + 8.0)
     if kind != "swerve":
