@@ -185,6 +185,16 @@ def test_collision_categories_refuse_a_detection_category_and_keep_old_configs_k
     assert json.loads(WITH_DEBRIS.to_json())["collision_categories"] == ["movable_object.debris"]
 
 
+def test_sets_with_the_revised_debris_halt_get_a_new_cache_key_and_the_demo_set_keeps_its_own():
+    before = {"num_scenes": 48, "val_scenes": 16, "random_layout": True,
+              "kinds": ["debris_stop_or_go", "curve_left", "debris_stop_or_go", "debris_nudge", "debris_stop_or_go",
+                        "follow", "debris_stop_or_go", "curve_right"]}
+    # The keys the generator gave before debris halts braked at DEBRIS_BRAKE_MPS2 (sets cached under the first
+    # brake at 2.5 m/s^2): the overlay's old world gets a new one, the demo set keeps its key.
+    assert synth_config(before).key() != "synth-g1-s0-n48x20-400x224-69a5333f"
+    assert SynthConfig().key() == "synth-g1-s0-n23x20-400x224-906c762a"
+
+
 def test_the_overlay_is_the_positive_control_world():
     data = read_yaml("configs/positive_control.yaml")["data"]
     synth = synth_config(data["synth"])

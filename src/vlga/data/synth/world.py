@@ -180,6 +180,9 @@ TRUCK_LENGTH_M = 6.0
 #: it brakes for v0 / 6 = 0.8-1.4 s, so in most keyframes whose 3 s future holds the halt the ego status still
 #: cruises and only the scene shows the debris (issue #29: at 2.5 m/s^2 the status announced two thirds).
 DEBRIS_BRAKE_MPS2 = 6.0
+#: Kinds whose draws changed after sets of them were cached, with their revision: it feeds the cache key of a set
+#: that holds them (SynthConfig.key), so none is read stale; every other set keeps its key.
+KIND_REVISIONS = {"debris_stop_or_go": 2}
 
 
 def _scaled(size: tuple[float, float, float], factor: float) -> tuple[float, float, float]:

@@ -22,7 +22,7 @@ from vlga.data.lidar import write_lidar_points
 from vlga.data.synth.raycast import GROUND, MISS, points_in_boxes, raycast
 from vlga.data.synth.render import render_camera, road_polygons
 from vlga.data.synth.rig import cameras, lidar_to_ego
-from vlga.data.synth.world import ALL_KINDS, KINDS, Scenario, make_scenario
+from vlga.data.synth.world import ALL_KINDS, KIND_REVISIONS, KINDS, Scenario, make_scenario
 
 GENERATOR_VERSION = 1
 VERSION = "v1.0-mini"
@@ -111,6 +111,9 @@ class SynthConfig:
 
     def key(self) -> str:
         blob = json.dumps(self.__dict__, sort_keys=True, default=list)
+        revised = {kind: KIND_REVISIONS[kind] for kind in self.kinds if kind in KIND_REVISIONS}
+        if revised:  # only sets of a revised kind change their key
+            blob += json.dumps(revised, sort_keys=True)
         return (
             f"synth-g{GENERATOR_VERSION}-s{self.seed}-n{self.num_scenes}x{self.keyframes_per_scene}-"
             f"{self.image_hw[1]}x{self.image_hw[0]}-{hashlib.sha256(blob.encode()).hexdigest()[:8]}"
