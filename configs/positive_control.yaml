@@ -16,7 +16,7 @@ data:
   synth:                      # vlga.data.synth.SynthConfig fields
     num_scenes: 48
     val_scenes: 16
-    kinds: [debris_stop_or_go, curve_left, debris_stop_or_go, debris_nudge, debris_stop_or_go, debris_stop_or_go,
-            debris_stop_or_go, follow, debris_stop_or_go, curve_right, debris_stop_or_go, debris_nudge,
-            debris_stop_or_go, debris_stop_or_go, debris_stop_or_go, debris_stop_or_go]
+    kinds: [debris_stop_or_go, curve_left, debris_stop_or_go, debris_nudge, debris_stop_or_go,
+            debris_stop_or_go, debris_stop_or_go, follow, debris_stop_or_go, curve_right, debris_stop_or_go,
+            debris_nudge, debris_stop_or_go, debris_stop_or_go, debris_stop_or_go, debris_stop_or_go]
     random_layout: true

@@ -18,8 +18,8 @@ from vlga.data.sample import SampleConfig
 from vlga.data.synth import SynthConfig, generate
 from vlga.data.synth.render import render_camera, road_polygons
 from vlga.data.synth.rig import cameras
-from vlga.data.synth.world import CLEARANCE_M, DEBRIS_BRAKE_MPS2, DEBRIS_CATEGORY, DEBRIS_WLH_RANGE_M, EGO_FRONT_M, \
-    LANE_WIDTH_M, STOP_GAP_RANGE_M
+from vlga.data.synth.world import CLEARANCE_M, DEBRIS_BRAKE_MPS2, DEBRIS_CATEGORY, DEBRIS_WLH_RANGE_M, \
+    EGO_FRONT_M, LANE_WIDTH_M, STOP_GAP_RANGE_M
 from vlga.data.synth.writer import KEYFRAME_PERIOD_S, scene_scenario, synth_config
 from vlga.data.tables import NuScenesTables
 
@@ -65,8 +65,8 @@ def _speed(ego, t_s, dt_s=0.1):
 
 
 def _status_brakes(ego, t_s, dt_s=0.1):
-    """Whether the ego status at ``t_s`` shows braking: its acceleration over the neighbouring 10 Hz sweeps (as
-    vlga.data.ego computes it) below -0.5 m/s^2."""
+    """Whether the ego status at ``t_s`` shows braking: its acceleration over the neighbouring 10 Hz sweeps
+    (as vlga.data.ego computes it) below -0.5 m/s^2."""
     return (ego.s_at(t_s + dt_s) - 2 * ego.s_at(t_s) + ego.s_at(t_s - dt_s)) / dt_s**2 < -0.5
 
 
@@ -187,8 +187,8 @@ def test_collision_categories_refuse_a_detection_category_and_keep_old_configs_k
 
 def test_sets_with_the_revised_debris_halt_get_a_new_cache_key_and_the_demo_set_keeps_its_own():
     before = {"num_scenes": 48, "val_scenes": 16, "random_layout": True,
-              "kinds": ["debris_stop_or_go", "curve_left", "debris_stop_or_go", "debris_nudge", "debris_stop_or_go",
-                        "follow", "debris_stop_or_go", "curve_right"]}
+              "kinds": ["debris_stop_or_go", "curve_left", "debris_stop_or_go", "debris_nudge",
+                        "debris_stop_or_go", "follow", "debris_stop_or_go", "curve_right"]}
     # The keys the generator gave before debris halts braked at DEBRIS_BRAKE_MPS2 (sets cached under the first
     # brake at 2.5 m/s^2): the overlay's old world gets a new one, the demo set keeps its key.
     assert synth_config(before).key() != "synth-g1-s0-n48x20-400x224-69a5333f"
@@ -201,8 +201,8 @@ def test_the_overlay_is_the_positive_control_world():
     assert data["collision_categories"] == [DEBRIS_CATEGORY]
     val = [scene_scenario(synth, i) for i in range(synth.num_scenes - synth.val_scenes, synth.num_scenes)]
     assert len(val) * synth.keyframes_per_scene >= 300
-    # The 16 val scenes cycle once through the 16 kinds, 13 of them with debris; several halt behind it for good,
-    # others drive on past it.
+    # The 16 val scenes cycle once through the 16 kinds, 13 of them with debris; several halt behind it for
+    # good, others drive on past it.
     assert len(val) == 16 and sum(s.kind.startswith("debris") for s in val) == 13
     assert [s.kind for s in val] == list(synth.kinds)
     halts = [s for s in val if s.ego.stop_s_m is not None]

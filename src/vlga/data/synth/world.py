@@ -180,8 +180,8 @@ TRUCK_LENGTH_M = 6.0
 #: it brakes for v0 / 6 = 0.8-1.4 s, so in most keyframes whose 3 s future holds the halt the ego status still
 #: cruises and only the scene shows the debris (issue #29: at 2.5 m/s^2 the status announced two thirds).
 DEBRIS_BRAKE_MPS2 = 6.0
-#: Kinds whose draws changed after sets of them were cached, with their revision: it feeds the cache key of a set
-#: that holds them (SynthConfig.key), so none is read stale; every other set keeps its key.
+#: Kinds whose draws changed after sets of them were cached, with their revision: it feeds the cache key of
+#: a set that holds them (SynthConfig.key), so none is read stale; every other set keeps its key.
 KIND_REVISIONS = {"debris_stop_or_go": 2}
 
 
@@ -226,8 +226,8 @@ def make_scenario(
     ego shifts left by exactly what keeps CLEARANCE_M from its near side (none when it does not intrude);
     stop_or_go: the car stands either clear of the ego's path (it drives on) or so far into the lane that no
     nudge within the lane keeps CLEARANCE_M (it halts behind it), so its lateral position decides;
-    debris_nudge / debris_stop_or_go: the same with a static debris box (DEBRIS_WLH_RANGE_M) in the car's place,
-    a halt behind it braking at DEBRIS_BRAKE_MPS2.
+    debris_nudge / debris_stop_or_go: the same with a static debris box (DEBRIS_WLH_RANGE_M) in the car's
+    place, a halt behind it braking at DEBRIS_BRAKE_MPS2.
     ``obstacle_scale`` scales those obstacle cars; ``random_layout`` draws the obstacle's distance, the stop
     gap (front bumper to the car's rear), the truck's size and the kerb cars' sizes and offsets. With neither (the default world) the random
     draws are exactly those of the five original kinds.
