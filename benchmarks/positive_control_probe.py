@@ -2,9 +2,13 @@
 tokens A reads, does A look at G, and do its plans follow G?
 
 Usage: python benchmarks/positive_control_probe.py --oracle RUN_DIR [--reference RUN_DIR]
-       [--parts probe,attention,plans]
+       [--parts counts,probe,attention,plans]
 RUN_DIR is an ablation run (``OUT/seed_0/privileged_geometry``), its newest last.ckpt evaluated on its EMA
 weights as `vlga test` does. Data: configs/positive_control.yaml (train split to fit, val split to score).
+
+0. counts (no checkpoint needed: ``--parts counts`` alone runs without ``--oracle``): per split, the hazard
+   samples (a constant-velocity plan hits the debris) and how many of them the ego status already shows
+   braking (forward acceleration below BRAKING_MPS2): only the others need the scene.
 
 1. probe: ridge regressions (linear kernel, centred, lambda by 4-fold cross-validation grouped by scene on the
    train split) from each token set to the debris's longitudinal distance and near-side lateral offset (m,
@@ -45,6 +49,8 @@ WORLD = ROOT / "configs/positive_control.yaml"
 AHEAD_M = 40.0
 LAMBDAS = 10.0 ** np.arange(-3, 5)
 #: What U, P and G read of the scene; the plans' "scene" variant takes them from another sample.
+#: Forward acceleration (m/s^2, LIDAR_TOP +y) below which the ego status shows braking.
+BRAKING_MPS2 = -0.5
 SCENE_KEYS = ("images", "pointmap", "pointmap_valid", "intrinsics", "cam_to_lidar")
 
 
@@ -213,14 +219,30 @@ def run_probe(policy, train, val, out: dict) -> None:
             f"{row[0]:.2f}/{row[1]:.2f}/{row[2]:.2f}"
 
 
-def hazard_samples(val) -> list[int]:
-    """Indices of the val samples whose constant-velocity plan hits the debris."""
-    keep = []
-    for start in range(0, len(val), 16):
-        idx = list(range(start, min(start + 16, len(val))))
-        t = targets(collate_samples([val[i] for i in idx]))
-        keep += [i for i, h in zip(idx, t["hazard"]) if h]
-    return keep
+def status_brakes(batch) -> np.ndarray:
+    """(B,) bool: the ego status shows braking (forward acceleration below BRAKING_MPS2)."""
+    return batch["ego_accel"][:, 1].float().numpy() < BRAKING_MPS2
+
+
+def hazards(dataset) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample of ``dataset``: (N,) bool hazard (its constant-velocity plan hits the debris) and (N,) bool
+    whether its ego status shows braking."""
+    hazard, braking = [], []
+    for start in range(0, len(dataset), 16):
+        batch = collate_samples([dataset[i] for i in range(start, min(start + 16, len(dataset)))])
+        hazard.append(targets(batch)["hazard"] > 0.5)
+        braking.append(status_brakes(batch))
+    return np.concatenate(hazard), np.concatenate(braking)
+
+
+def run_counts(splits: dict, out: dict) -> None:
+    """Hazard samples per split, apart by whether the ego status already brakes."""
+    for name, (hazard, braking) in splits.items():
+        shown, blind = int((hazard & braking).sum()), int((hazard & ~braking).sum())
+        print(f"{name}: {int(hazard.sum())} of {len(hazard)} samples are hazards, {shown} of them braking in the "
+              f"ego status, {blind} not ({100 * blind / len(hazard):.1f} % of the split)")
+        out[f"{name}_hazards"] = int(hazard.sum())
+        out[f"{name}_hazards_status_blind"] = blind
 
 
 @torch.no_grad()
@@ -304,21 +326,26 @@ def run_plans(policy, batch, out: dict, tag: str) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--oracle", type=Path, required=True, help="a privileged_geometry run directory")
+    parser.add_argument("--oracle", type=Path, help="a privileged_geometry run directory")
     parser.add_argument("--reference", type=Path,
                         help="a no_geometry run directory (attention and plans only)")
-    parser.add_argument("--parts", default="probe,attention,plans")
+    parser.add_argument("--parts", default="counts,probe,attention,plans")
     args = parser.parse_args()
     torch.manual_seed(0)
     parts = set(args.parts.split(","))
+    if parts - {"counts"} and args.oracle is None:
+        parser.error("--oracle is needed for the parts probe, attention and plans")
     train, val = datasets()
     out: dict = {}
-    runs = {"oracle": policy_of(args.oracle)}
+    val_hazard = hazards(val)
+    if "counts" in parts:
+        run_counts({"train": hazards(train), "val": val_hazard}, out)
+    runs = {"oracle": policy_of(args.oracle)} if args.oracle else {}
     if args.reference:
         runs["reference"] = policy_of(args.reference)
     if "probe" in parts:
         run_probe(runs["oracle"], train, val, out)
-    hazard = hazard_samples(val)
+    hazard = [int(i) for i in np.flatnonzero(val_hazard[0])]
     for tag, policy in runs.items():
         batch = model_batch(policy, [val[i] for i in hazard])
         if "attention" in parts:

@@ -46,3 +46,10 @@ def test_ridge_probe_recovers_a_linear_target_and_not_noise():
     assert probe_module.probe(x[:150], noise[:150], groups[:150], x[150:], noise[150:], classify=False) < 0.2
     label = (y > 0).astype(float)
     assert probe_module.probe(x[:150], label[:150], groups[:150], x[150:], label[150:], classify=True) > 0.9
+
+
+def test_status_brakes_reads_the_forward_acceleration_only():
+    # LIDAR_TOP: +y is forward. Braking at 2.5 m/s^2, cruising, a hard left turn's lateral acceleration, a
+    # slight slowing just above the threshold.
+    batch = {"ego_accel": torch.tensor([[0.0, -2.5], [0.0, 0.0], [-3.0, 0.0], [0.0, -0.4]])}
+    np.testing.assert_array_equal(probe_module.status_brakes(batch), [True, False, False, False])
