@@ -11,7 +11,7 @@ from test_criteria import scripted
 
 from vlga.cli import main
 from vlga.config import read_yaml
-from vlga.data.synth.world import DEBRIS_CATEGORY
+from vlga.data.synth.world import DEBRIS_BRAKE_MPS2, DEBRIS_CATEGORY
 from vlga.data.synth.writer import synth_config
 from vlga.sim.criteria import BLOCKED, COLLISION_STATIC
 from vlga.sim.drive import AgentSpec, run_route
@@ -32,6 +32,8 @@ def halt_route():
 
 def test_the_expert_halts_behind_the_debris_and_ends_blocked_without_a_collision(halt_route):
     (debris,) = [a for a in halt_route.scenario.agents if a.category == DEBRIS_CATEGORY]
+    # The scripted ego halts with the late emergency stop; the expert brakes early and gently on its own.
+    assert halt_route.scenario.ego.brake_mps2 == DEBRIS_BRAKE_MPS2
     record, _, _ = run_route(0, halt_route, AgentSpec("privileged", PrivilegedExpert, ""))
     assert record["status"] == "Failed - Agent got blocked"
     assert not any(v for k, v in record["infractions"].items() if k not in ("min_speed_infractions", BLOCKED))
