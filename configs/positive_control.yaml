@@ -1,5 +1,6 @@
-# Overlay for any stage: the positive-control world (issue #29), where only geometry shows the hazard. 13 in 16
-# scenes hold unannotated debris (movable_object.debris, no detection class; random boxes 0.5-2.2 m wide,
+# Overlay for any stage: the positive-control world (issue #29), whose hazard P has no target for (the cameras
+# show it too: benchmarks/RESULTS.md probes it from U's and P's tokens as well as G's). 13 in 16 scenes hold
+# unannotated debris (movable_object.debris, no detection class; random boxes 0.5-2.2 m wide,
 # 0.4-1.6 m long, 0.5-1.4 m tall) whose lateral position decides: drive on, nudge within the lane, or halt a
 # random gap behind it for good (debris_stop_or_go, debris_nudge). The halt is a late emergency stop
 # (6 m/s^2, world.DEBRIS_BRAKE_MPS2), so the ego status shows it only in its last 0.8-1.4 s. LiDAR and cameras
