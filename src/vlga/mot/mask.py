@@ -46,13 +46,12 @@ class TokenMeta:
 
 @dataclass(frozen=True)
 class VisibilityRules:
-    """sees[q, k]: expert q's queries may read expert k's keys (q != k); pattern[e]: code of e's own pattern;
-    sees_bits[q]: sees[q] as the bits of one integer (bit k for expert k), which :func:`visible` tests with
-    one bitwise and instead of indexing a table by (query, key) pairs."""
+    """sees_bits[q]: bit k set where expert q's queries may read expert k's keys (q != k), one integer per
+    query expert, which :func:`visible` tests with one bitwise and instead of indexing a (query, key) table;
+    pattern[e]: code of e's own pattern."""
 
-    sees: Tensor  # (E, E) bool
-    pattern: Tensor  # (E,) long
     sees_bits: Tensor  # (E,) long
+    pattern: Tensor  # (E,) long
 
     @staticmethod
     def build(names: list[str], sees: dict[str, tuple[str, ...]], patterns: dict[str, str]) -> "VisibilityRules":
@@ -71,10 +70,10 @@ class VisibilityRules:
             raise ValueError(f"experts: at most {MAX_EXPERTS} experts ({len(names)} configured)")
         codes = torch.tensor([PATTERN_CODES[patterns[n]] for n in names], dtype=torch.long)
         bits = (table.long() << torch.arange(len(names))).sum(dim=1)
-        return VisibilityRules(table, codes, bits)
+        return VisibilityRules(bits, codes)
 
     def to(self, device: torch.device) -> "VisibilityRules":
-        return VisibilityRules(self.sees.to(device), self.pattern.to(device), self.sees_bits.to(device))
+        return VisibilityRules(self.sees_bits.to(device), self.pattern.to(device))
 
 
 def visible(rules: VisibilityRules, q_expert: Tensor, q_order: Tensor, q_segment: Tensor,
@@ -90,7 +89,7 @@ def visible(rules: VisibilityRules, q_expert: Tensor, q_order: Tensor, q_segment
     last_segment = torch.where(code == 2, q_segment, _NEVER)
     internal = (k_order <= last_order) | (k_segment <= last_segment)
     same = q_expert == k_expert
-    cross = (rules.sees_bits[q_expert] & (1 << k_expert)) != 0  # rules.sees[q_expert, k_expert]
+    cross = (rules.sees_bits[q_expert] & (1 << k_expert)) != 0
     # Bitwise rather than torch.where, which is slower on a dense boolean mask; the same values.
     return ((same & internal) | (~same & cross)) & k_valid
 
