@@ -33,7 +33,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from vlga.checkpoints import latest_checkpoint, load_policy
+from vlga.checkpoints import load_policy
 from vlga.config import read_yaml
 from vlga.conventions.bev import OCC_CELL_M, OCC_LOWER_BOUND_M
 from vlga.data.collate import collate_samples
@@ -55,14 +55,8 @@ SCENE_KEYS = ("images", "pointmap", "pointmap_valid", "intrinsics", "cam_to_lida
 
 
 def policy_of(run_dir: Path):
-    """The run's newest last.ckpt with its EMA weights swapped in (what `vlga test` scores)."""
-    ckpt_path = latest_checkpoint(run_dir)
-    policy = load_policy(ckpt_path).eval()
-    shadow = torch.load(ckpt_path, map_location="cpu", weights_only=False).get("vlga_ema") or {}
-    with torch.no_grad():
-        for name, value in shadow.items():
-            policy.experts.get_parameter(name).copy_(value)
-    return policy
+    """The run's newest last.ckpt, its EMA weights in (what `vlga test` scores: `Checkpoint.read` prefers them)."""
+    return load_policy(run_dir).eval()
 
 
 def datasets():
