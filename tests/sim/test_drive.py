@@ -143,6 +143,7 @@ def test_closed_loop_smoke_vlga_agent_with_the_tiny_model(tmp_path, tiny_agent_c
                  "--max-ticks", "6", "--out", str(out)]) == 0
     data = json.loads((out / "results.json").read_text())
     assert data["sensors"].count("carla_camera") == 6 and "carla_gnss" in data["sensors"]
+    assert data["vlga_privileged"] is None  # tiny.yaml's G reads the cameras: no ray is cast for it
     for record in data["_checkpoint"]["records"]:
         assert 1 <= record["meta"]["ticks"] <= 6 and record["meta"]["run_step_ms"]["median"] > 0
         assert record["status"] in ("Completed", "Perfect", "Failed - TickRuntime") or record["status"].startswith(
@@ -152,3 +153,25 @@ def test_closed_loop_smoke_vlga_agent_with_the_tiny_model(tmp_path, tiny_agent_c
         assert all(np.isfinite(v).all() for s in states.values() for v in s.values())
     assert _b2d_score(tmp_path, out / "results.json", "--total-routes", "2")["Driving Score"] == pytest.approx(
         sum(r["scores"]["score_composed"] for r in data["_checkpoint"]["records"]) / 2, abs=1e-6)
+
+
+def test_the_oracle_drives_the_positive_control_world_on_the_simulators_gt_pointmap(tmp_path, capfd):
+    """The ablation's oracle row (tiny_privileged_geometry, random weights) drives a held-out route of the
+    positive-control world; its results say it read the privileged pointmap."""
+    root = tmp_path / "oracle"
+    root.mkdir()
+    model = CONFIGS / "model/tiny_privileged_geometry.yaml"
+    torch.manual_seed(0)
+    export_safetensors(VLGAPolicy(load_policy_config(str(model))), root / "oracle.safetensors")
+    agent = root / "agent.yaml"
+    agent.write_text(f"checkpoint: oracle.safetensors\nplanner_config: {model}\nrig: synth\nimage_size: [96, 192]\n"
+                     "jpeg_quality: 90\ndevice: cpu\ndtype: float32\n")
+    out = tmp_path / "run"
+    assert main(["drive", "--agent", str(agent), "--routes", "1", "--keyframes", "3", "--max-ticks", "3",
+                 "--world", str(CONFIGS / "positive_control.yaml"), "--out", str(out)]) == 0
+    data = json.loads((out / "results.json").read_text())
+    record = data["_checkpoint"]["records"][0]
+    assert record["meta"]["ticks"] == 3 and not record["status"].endswith("crashed")
+    assert "GT LiDAR pointmap" in data["vlga_privileged"] and record["meta"]["privileged"] == data["vlga_privileged"]
+    printed = capfd.readouterr()
+    assert "PRIVILEGED agent" in printed.out and "gt lidar" in printed.err and "gt projection" in printed.err

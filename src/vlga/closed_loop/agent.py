@@ -4,6 +4,11 @@ Per tick: decode the sensors, locate the ego (GNSS at the LiDAR mount, compass),
 to get the target point and its command, build the batch-format input, plan 3 s of waypoints and turn them
 into steer / throttle / brake with ``TrajectoryController``; under the harness, log the ego's state to
 ``metric_info.json`` for Efficiency / Comfortness (`vlga.closed_loop.metric_info`).
+
+PRIVILEGED exception: a policy whose geometry expert reads the GT pointmap (the ablation's oracle,
+``privileged_geometry``) also gets, each tick, the LiDAR pointmap the embedded simulator raycasts from its scene
+(`vlga.sim.gt_pointmap`, handed over by ``use_world``); its scores are an oracle's. Without a world (the CARLA
+leaderboard) such a policy is refused; any other policy never casts a ray.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from vlga.closed_loop.planner import Planner, load_planner
 from vlga.closed_loop.rigs import RIGS
 from vlga.closed_loop.route import RouteFollower
 from vlga.closed_loop.sensors import SensorFrame, read_sensors, sensor_specs
+from vlga.config import ConfigError
 from vlga.conventions.horizon import NUM_FUTURE_STEPS
 from vlga.conventions.rig import CAMERAS
 from vlga.data.bench2drive.commands import b2d_command_index, three_way_command
@@ -38,6 +44,10 @@ try:
     from leaderboard.autoagents.autonomous_agent import AutonomousAgent, Track
 except ImportError:
     from vlga.closed_loop.base import AutonomousAgent, Track
+
+#: What a policy that reads the GT pointmap is given (``VLGAAgent.privileged``).
+PRIVILEGED_POINTMAP = "GT LiDAR pointmap the simulator raycasts from its scene (oracle geometry)"
+
 
 def get_entry_point() -> str:
     """Name of the agent class, as the leaderboard looks it up."""
@@ -57,6 +67,8 @@ class VLGAAgent(AutonomousAgent):
     camera_names: tuple[str, ...] = CAMERAS
     #: The harness's ``+<save_name>`` suffix of the config path; None when built through ``configure``.
     save_name: str | None = None
+    #: The privileged input the agent reads, in words (`vlga drive` records it); None: sensors only.
+    privileged: str | None = None
 
     def setup(self, path_to_conf_file: str) -> None:
         config_path, self.save_name = split_harness_path(path_to_conf_file)
@@ -81,6 +93,19 @@ class VLGAAgent(AutonomousAgent):
         self.step = -1
         self.controller_s = 0.0
         self.metric_info = self._metric_recorder()
+        self.privileged = PRIVILEGED_POINTMAP if getattr(self.planner, "reads_gt_pointmap", False) else None
+        if self.privileged is not None and cfg.rig != "synth":
+            raise ConfigError(f"rig: '{cfg.rig}', but the policy reads the GT pointmap, which is in the synthetic "
+                              f"rig's LIDAR_TOP frame; set rig: synth")
+        self.gt_pointmap: Any = None
+
+    def use_world(self, world: Any) -> None:
+        """PRIVILEGED: `vlga drive` hands over its world (a `vlga.sim.world.SimWorld`). A policy that reads the GT
+        pointmap takes the world's (``world.gt_pointmap``) for its cameras; any other ignores the world."""
+        if self.privileged is None:
+            return
+        self.gt_pointmap = world.gt_pointmap(self.intrinsics, self.cam_to_lidar, self.cfg.image_size,
+                                             self.cfg.gt_pointmap_sweeps)
 
     def _load_planner(self) -> Planner:
         """The trained policy the config names, on the config's device; a baseline agent overrides this."""
@@ -127,6 +152,9 @@ class VLGAAgent(AutonomousAgent):
         return traj[0]
 
     def run_step(self, input_data: dict[str, Any], timestamp: float) -> Any:
+        if self.privileged is not None and self.gt_pointmap is None:
+            raise RuntimeError("VLGAAgent: the policy's geometry expert reads the GT pointmap (an oracle), which "
+                               "only vlga drive's embedded simulator gives (use_world); it cannot drive here")
         if self.route is None:
             self._start_route()
         frame = read_sensors(input_data, self.cfg.image_size, self.cfg.jpeg_quality, self.camera_names)
@@ -142,6 +170,10 @@ class VLGAAgent(AutonomousAgent):
         batch = model_batch(frame.images, self.intrinsics, self.cam_to_lidar, past, past_mask,
                             self._ego_status(frame), three_way_command(road_option),
                             b2d_command_index(road_option), target, self.device)
+        if self.gt_pointmap is not None:
+            pointmap, valid = self.gt_pointmap.read()
+            batch["pointmap"] = torch.from_numpy(pointmap).unsqueeze(0).to(self.device)
+            batch["pointmap_valid"] = torch.from_numpy(valid).unsqueeze(0).to(self.device)
         self.planned_trajectory = self._plan(batch)
         start = time.perf_counter()
         self.last_output = self.controller.step(self.planned_trajectory, frame.speed, target)
@@ -155,7 +187,8 @@ class VLGAAgent(AutonomousAgent):
 
     def time_split(self) -> dict[str, float]:
         """ms per tick so far: the plan's parts (a :class:`CheckpointPlanner`'s ``times``; ``per step`` is one
-        sampling step) and the controller."""
+        sampling step), the controller and, for an oracle, the privileged GT pointmap's (``gt lidar``: the
+        10 Hz raycast and the merge of the sweeps; ``gt projection``: into every camera)."""
         ticks = max(self.step + 1, 1)
         planner_times = getattr(self.planner, "times", {})
         split = {k: 1e3 * v / ticks for k, v in planner_times.items()}
@@ -163,6 +196,8 @@ class VLGAAgent(AutonomousAgent):
         if "steps" in split and steps:
             split["per step"] = split["steps"] / steps
         split["controller"] = 1e3 * self.controller_s / ticks
+        if self.gt_pointmap is not None:
+            split.update({f"gt {k}": 1e3 * v / ticks for k, v in self.gt_pointmap.times.items()})
         return split
 
     def destroy(self) -> None:

@@ -9,6 +9,7 @@ Example::
     device: cuda                              # one this machine has: cuda, cuda:1, cpu
     quantize: none                            # none | int8 | int8_dynamic | fp8: the frozen U / P / G backbone
     compile: false                            # true: the planner's sampling step runs compiled
+    gt_pointmap_sweeps: 10                    # an oracle policy's (privileged_geometry) GT pointmap sweeps
     rig: bench2drive                          # bench2drive | synth (vlga.closed_loop.rigs.RIGS)
     controller: {turn: {kp: 0.75, ki: 0.75, kd: 0.3, window: 40}, aim_rule: segment_midpoint,
                  max_speed_mps: 5.0}         # the zoo's UniAD agent's throttle cut; VAD's is none (null)
@@ -27,6 +28,7 @@ from vlga.closed_loop.pid import AIM_RULES, ControllerConfig
 from vlga.closed_loop.rigs import RIGS
 from vlga.config import ConfigError, from_dict
 from vlga.conventions.ego_status import AGENT_SOURCES
+from vlga.data.sample import SampleConfig
 from vlga.nn.quantized import MODES as QUANTIZE_MODES
 
 #: ``sensors``: measured speed / IMU fill the ego status. ``none`` / ``predicted``: the ego-status keys are
@@ -70,6 +72,10 @@ class AgentConfig:
     #: Plan with the compiled sampling step (torch.compile; CUDA graphs on a GPU). The first tick of each
     #: prompt length compiles (about a minute on a CPU), later ones reuse it.
     compile: bool = False
+    #: Earlier LiDAR sweeps in the privileged GT pointmap: the data config's ``num_sweeps`` the policy was trained
+    #: with (configs/data/demo.yaml: 10). Read only for a policy whose geometry expert reads the GT pointmap (the
+    #: ablation's oracle), which drives only in `vlga drive`'s embedded world (`vlga.sim.gt_pointmap`).
+    gt_pointmap_sweeps: int = SampleConfig().num_sweeps
 
 
 def split_harness_path(path_to_conf_file: str) -> tuple[str, str | None]:
@@ -121,6 +127,8 @@ def load_agent_config(path: str | Path) -> AgentConfig:
         raise ConfigError(f"{path}.quantize: '{cfg.quantize}' is not one of {', '.join(QUANTIZE_MODES)}")
     if cfg.dtype not in DTYPES:
         raise ConfigError(f"{path}.dtype: '{cfg.dtype}' is not one of {', '.join(DTYPES)}")
+    if cfg.gt_pointmap_sweeps < 0:
+        raise ConfigError(f"{path}.gt_pointmap_sweeps: must be at least 0, got {cfg.gt_pointmap_sweeps}")
     check_device(cfg.device, f"{path}.device" + ("" if "device" in data else " (the default)"))
     return cfg
 

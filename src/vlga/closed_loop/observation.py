@@ -36,13 +36,14 @@ def ego_reading(frame: SensorFrame, last_steer: float) -> EgoReading:
 
 
 def rig_calibration(image_hw: tuple[int, int], rig: Rig) -> tuple[np.ndarray, np.ndarray]:
-    """(6, 3, 3) intrinsics at ``image_hw`` and (6, 4, 4) camera -> LIDAR of the agent's rig, float32."""
+    """(6, 3, 3) intrinsics at ``image_hw`` and (6, 4, 4) camera -> LIDAR of the agent's rig, float64 (the batch
+    holds them as float32; the privileged GT pointmap projects with them as the dataset does, in float64)."""
     ks, extrinsics = [], []
     for cam in CAMERAS:
         spec = rig.cameras[cam]
         ks.append(scale_intrinsics(spec.intrinsics(), (spec.height, spec.width), image_hw))
         extrinsics.append(cam_to_lidar(spec.mount.matrix(), rig.lidar.matrix()))
-    return np.stack(ks).astype(np.float32), np.stack(extrinsics).astype(np.float32)
+    return np.stack(ks).astype(np.float64), np.stack(extrinsics).astype(np.float64)
 
 
 def model_batch(images: np.ndarray, intrinsics: np.ndarray, cam_to_lidar_: np.ndarray, past: np.ndarray,

@@ -39,6 +39,8 @@ class CheckpointPlanner:
         self.compile = compile
         self.times: dict[str, float] = {}
         self.sample_steps = getattr(policy.experts[policy.config.planner].config, "num_sample_steps", None)
+        #: An expert reads the GT pointmap (an oracle: :attr:`vlga.experts.base.Expert.reads_gt_pointmap`).
+        self.reads_gt_pointmap = any(expert.reads_gt_pointmap for expert in policy.experts.values())
 
     @torch.no_grad()
     def plan(self, batch: dict[str, Tensor], ego_status_source: str) -> Tensor:

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from vlga.data.errors import DataError, DataFileNotFoundError
 from vlga.data.geometry import invert_pose, transform_points
-from vlga.data.tables import Frame, NuScenesTables, Record
+from vlga.data.tables import NuScenesTables, Record
 
 LIDAR_COLUMNS = 5
 
@@ -43,16 +44,23 @@ def write_lidar_points(path: str | Path, points: np.ndarray) -> None:
 
 
 def accumulate_sweeps(tables: NuScenesTables, keyframe: Record, num_sweeps: int) -> np.ndarray:
-    """Keyframe sweep plus up to ``num_sweeps`` earlier ones -> (N, 3) xyz in the keyframe LIDAR_TOP frame.
+    """Keyframe sweep plus up to ``num_sweeps`` earlier ones -> (N, 3) xyz in the keyframe LIDAR_TOP frame
+    (:func:`merge_sweeps`)."""
+    earlier = [(tables.frame(sweep).sensor_to_global, load_lidar_points(tables.path(sweep))[:, :3])
+               for sweep in tables.previous_sweeps(keyframe, num_sweeps)]
+    return merge_sweeps(load_lidar_points(tables.path(keyframe))[:, :3], tables.frame(keyframe).sensor_to_global,
+                        earlier)
 
-    Each sweep goes sensor -> its own ego pose -> global -> keyframe ego -> keyframe LiDAR, which removes
-    the ego motion between sweeps (other agents' motion remains, as in every LiDAR-accumulation GT).
+
+def merge_sweeps(reference: np.ndarray, reference_to_global: np.ndarray,
+                 earlier: Sequence[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """A reference sweep's (N, 3) points (its own frame; may be empty) and earlier sweeps, each (sensor ->
+    global pose (4, 4), (M, 3) points in that sensor's frame), newest first -> (N + sum M, 3) float64 in the
+    reference frame, reference first.
+
+    Each earlier sweep goes sensor -> its own ego pose -> global -> reference, which removes the ego motion
+    between sweeps (other agents' motion remains, as in every LiDAR-accumulation GT).
     """
-    ref = tables.frame(keyframe)
-    global_to_ref = invert_pose(ref.sensor_to_global)
-    clouds = [load_lidar_points(tables.path(keyframe))[:, :3]]
-    for sweep in tables.previous_sweeps(keyframe, num_sweeps):
-        frame: Frame = tables.frame(sweep)
-        xyz = load_lidar_points(tables.path(sweep))[:, :3].astype(np.float64)
-        clouds.append(transform_points(global_to_ref @ frame.sensor_to_global, xyz))
+    global_to_ref = invert_pose(reference_to_global)
+    clouds = [reference] + [transform_points(global_to_ref @ pose, xyz.astype(np.float64)) for pose, xyz in earlier]
     return np.concatenate(clouds, axis=0).astype(np.float64)

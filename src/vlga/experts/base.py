@@ -65,6 +65,9 @@ class Expert(nn.Module, ABC):
     #: A data-side step ``embed`` relies on (batch dict -> batch dict, picklable), e.g. tokenizing the prompt:
     #: work that reads tensor values, so it runs where batches are built, never inside the forward.
     processor: Callable[[dict], dict] | None = None
+    #: An oracle's flag: inference reads the batch's GT ``pointmap`` / ``pointmap_valid``, which a car never has
+    #: (in closed loop only the embedded simulator's privileged one, `vlga.sim.gt_pointmap`).
+    reads_gt_pointmap: ClassVar[bool] = False
 
     def __init__(self, config: ExpertConfig):
         super().__init__()

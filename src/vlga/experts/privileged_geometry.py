@@ -21,6 +21,8 @@ class PrivilegedGeometryExpert(GeometryExpert):
     """:class:`GeometryExpert` (same config, mask rules, decoder and losses) whose patch features are a trained
     linear map of each patch's GT points (x, y, z in LIDAR_TOP / 10 m, zero where invalid) and validity."""
 
+    reads_gt_pointmap = True
+
     def __init__(self, config):
         super().__init__(config)
         p = self.backbone.patch_size

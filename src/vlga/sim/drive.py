@@ -5,7 +5,9 @@ Per route, like the CARLA leaderboard: the agent is built with ``(host, port)``,
 path, asked for ``sensors()``, then ticked at 20 Hz: sensors are rendered at the ego's current pose (GNSS
 with the leaderboard's noise unless ``--gnss-noise-deg 0``; seeded per route, like the agent's torch RNG),
 ``run_step(input_data, timestamp)`` returns a control, the world advances, the criteria update; finally
-``destroy()``. An agent with a ``use_world(world)`` method (the privileged expert) also gets the world.
+``destroy()``. An agent with a ``use_world(world)`` method (the privileged expert; ``VLGAAgent``, whose oracle
+policy takes the world's GT pointmap) also gets the world; an agent's ``privileged`` (what it reads besides its
+sensors, in words) goes into ``results.json`` as ``vlga_privileged`` and the summary.
 The routes are held out from every split of the demo set unless ``--training-routes``
 (:func:`vlga.sim.routes.route_scenes`); ``results.json``'s ``vlga_route_set`` and the summary say which.
 Writes ``OUT/results.json`` (the leaderboard's schema, rewritten after every route),
@@ -99,6 +101,7 @@ def run_route(index: int, route: SimRoute, spec: AgentSpec, out: Path | None = N
     world = SimWorld(route, vehicle)
     if hasattr(agent, "use_world"):
         agent.use_world(world)
+    privileged = getattr(agent, "privileged", None)
     criteria = RouteCriteria(route)
     recorder = RouteVideo(out / route.save_name / "video.mp4", sensors) if video and out else None
     ticks: list[float] = []
@@ -133,6 +136,7 @@ def run_route(index: int, route: SimRoute, spec: AgentSpec, out: Path | None = N
             recorder.close()
     criteria.finish(failure)
     record = route_record(index, route, criteria, world.time_s, time.perf_counter() - start, ticks)
+    record["meta"]["privileged"] = privileged
     if out is not None:
         write_json(out / route.save_name / "metric_info.json", metric)
     return record, ticks, sensors
@@ -144,7 +148,8 @@ def drive(agent: str, routes: int, seed: int, keyframes: int, out: Path, video: 
           world: SynthConfig = SynthConfig()) -> dict[str, Any]:
     """Run ``routes`` routes of seed ``seed`` in ``world`` (its kinds and layout; the demo set's by default),
     held-out scenes unless ``training_routes`` (:func:`vlga.sim.routes.route_scenes`); writes and returns the
-    results (leaderboard schema, plus ``vlga_route_set``: which scenes, and whether the world trains on them)."""
+    results (leaderboard schema, plus ``vlga_route_set``: which scenes, and whether the world trains on them;
+    ``vlga_privileged``: what the agent reads besides its sensors, None for a sensors-only agent)."""
     spec = agent_spec(agent)
     target = out / "results.json"
     if target.exists():
@@ -159,7 +164,8 @@ def drive(agent: str, routes: int, seed: int, keyframes: int, out: Path, video: 
                                            max_ticks=max_ticks, gnss_noise_std_deg=gnss_noise_std_deg)
         records.append(record)
         all_ticks += ticks
-        data = {**results(records, routes, sensors, all_ticks), "vlga_route_set": route_set}
+        data = {**results(records, routes, sensors, all_ticks), "vlga_route_set": route_set,
+                "vlga_privileged": record["meta"]["privileged"]}
         write_json(target, data)
         bar.set_postfix(DS=f"{sum(r['scores']['score_composed'] for r in records) / len(records):.1f}")
     return data
@@ -203,6 +209,9 @@ def summary(data: dict[str, Any]) -> str:
                  f"run_step median {ms['median']:.1f} ms, p95 {ms['p95']:.1f} ms ({n} routes)")
     if "vlga_route_set" in data:
         lines.append(data["vlga_route_set"]["label"])
+    if data.get("vlga_privileged"):
+        lines.append(f"PRIVILEGED agent: it reads the {data['vlga_privileged']}; an oracle's score, not a "
+                     f"deployable policy's")
     return "\n".join(lines)
 
 

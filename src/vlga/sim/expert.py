@@ -32,6 +32,7 @@ class PrivilegedExpert(AutonomousAgent):
     """A leaderboard-shaped agent; the simulator hands it the world through ``use_world``."""
 
     planned_trajectory: np.ndarray | None = None
+    privileged = "world state (agents' boxes and velocities, the route)"
 
     def setup(self, path_to_conf_file: str) -> None:
         self.track = Track.SENSORS

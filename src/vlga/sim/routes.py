@@ -60,7 +60,8 @@ def route_set_label(scenes: range, seed: int, training: bool, world: SynthConfig
 
 @dataclass(frozen=True)
 class SimRoute:
-    """One route: its scene, and (N,) arc length, (N, 2) world xy, heading, lateral road offset, options."""
+    """One route: its scene, and (N,) arc length, (N, 2) world xy, heading, lateral road offset, options;
+    ``world``: the SynthConfig the scene is generated from (its LiDAR is the dataset's)."""
 
     index: int
     seed: int
@@ -70,6 +71,7 @@ class SimRoute:
     heading_rad: np.ndarray
     d_m: np.ndarray
     options: tuple[RoadOption, ...]
+    world: SynthConfig = SynthConfig()
 
     @property
     def route_id(self) -> str:
@@ -119,7 +121,7 @@ def make_route(index: int, seed: int, keyframes: int, world: SynthConfig = Synth
         RoadOption.CHANGELANERIGHT if k < -LANE_CHANGE_SLOPE else RoadOption.LANEFOLLOW
         for k in slope
     )
-    return SimRoute(index, seed, scenario, s, xy, heading + np.arctan(slope), d, options)
+    return SimRoute(index, seed, scenario, s, xy, heading + np.arctan(slope), d, options, config)
 
 
 def lane_index(d_m: np.ndarray) -> np.ndarray:

@@ -10,6 +10,7 @@ import numpy as np
 
 from vlga.data.synth.render import GroundPolygons, road_polygons
 from vlga.data.synth.world import PATH_STEP_M
+from vlga.sim.gt_pointmap import GroundTruthPointmap
 from vlga.sim.routes import SimRoute
 from vlga.sim.vehicle import VehicleParams, VehicleState, box_corners, step, stopped
 
@@ -65,6 +66,12 @@ class SimWorld:
     def agent_boxes(self, t_s: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Agents at ``t_s`` (default now): centres (A, 3), sizes wlh (A, 3), yaws (A,), world frame."""
         return self.scenario.agent_boxes(self.time_s if t_s is None else t_s)
+
+    def gt_pointmap(self, intrinsics: np.ndarray, cam_to_lidar: np.ndarray, image_hw: tuple[int, int],
+                    num_sweeps: int) -> GroundTruthPointmap:
+        """PRIVILEGED: this world's GT LiDAR pointmap for an agent's cameras, built as the dataset builds it
+        (`vlga.sim.gt_pointmap`); for an oracle policy only."""
+        return GroundTruthPointmap(self, intrinsics, cam_to_lidar, image_hw, num_sweeps)
 
     def agent_velocities(self) -> np.ndarray:
         """(A, 2) world velocities now, m/s."""

@@ -17,9 +17,10 @@ import numpy as np
 
 from vlga.config import ConfigError, from_dict
 from vlga.conventions.rig import LIDAR
-from vlga.data.geometry import make_pose, rot_to_quat, yaw_to_quat
+from vlga.data.geometry import make_pose, rot_to_quat, transform_points, yaw_to_quat
 from vlga.data.lidar import write_lidar_points
-from vlga.data.synth.raycast import GROUND, MISS, points_in_boxes, raycast
+from vlga.data.synth.lidar import SynthLidar
+from vlga.data.synth.raycast import points_in_boxes
 from vlga.data.synth.render import render_camera, road_polygons
 from vlga.data.synth.rig import cameras, lidar_to_ego
 from vlga.data.synth.world import ALL_KINDS, KIND_REVISIONS, KINDS, Scenario, make_scenario
@@ -149,23 +150,14 @@ def _timestamp(scene_index: int, t_s: float) -> int:
     return _TIME_BASE_US + scene_index * 100_000_000 + 2_000_000 + round(t_s * 1e6)
 
 
-def _pose_matrix(xy: np.ndarray, yaw: float) -> np.ndarray:
+def pose_matrix(xy: np.ndarray, yaw: float) -> np.ndarray:
+    """Ego xy (2,) m and yaw rad -> (4, 4) ego -> world on the ground plane (z = 0)."""
     return make_pose(yaw_to_quat(yaw), [xy[0], xy[1], 0.0])
 
 
 def _link(rows: list[dict]) -> None:
     for a, b in pairwise(rows):
         a["next"], b["prev"] = b["token"], a["token"]
-
-
-def _lidar_rays(config: SynthConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Unit rays (R, 3) in the LiDAR frame and their ring index (R,)."""
-    elevation = np.radians(np.linspace(-25.0, 5.0, config.lidar_beams))
-    azimuth = np.linspace(-np.pi, np.pi, config.lidar_azimuths, endpoint=False)
-    el, az = np.meshgrid(elevation, azimuth, indexing="ij")
-    rays = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], -1).reshape(-1, 3)
-    ring = np.repeat(np.arange(config.lidar_beams), config.lidar_azimuths).astype(np.float32)
-    return rays, ring
 
 
 def generate(out_dir: str | Path, config: SynthConfig | None = None) -> Path:
@@ -287,7 +279,7 @@ def _write_scene(out: Path, tables: _Tables, config: SynthConfig, index: int) ->
 
     def ego_pose(t_s: float, label: str) -> tuple[dict, np.ndarray]:
         xy, yaw = scenario.ego_pose(np.array([t_s]))
-        pose = _pose_matrix(xy[0], float(yaw[0]))
+        pose = pose_matrix(xy[0], float(yaw[0]))
         row = tables.add(
             "ego_pose",
             {
@@ -300,7 +292,7 @@ def _write_scene(out: Path, tables: _Tables, config: SynthConfig, index: int) ->
         return row, pose
 
     keyframe_points = _write_lidar(
-        out, tables, config, scenario, name, index, samples, calib[LIDAR], ego_pose, lidar_pose
+        out, tables, config, scenario, name, index, samples, calib[LIDAR], ego_pose
     )
     ground = road_polygons(scenario.road)
     categories = [a.category for a in scenario.agents]
@@ -376,32 +368,21 @@ def _write_lidar(
     samples: list[dict],
     calib: dict,
     ego_pose,
-    lidar_pose: np.ndarray,
 ) -> list[np.ndarray]:
     """All LiDAR readings at 10 Hz -> sample_data rows; returns each keyframe's points in the world frame."""
-    rays, ring = _lidar_rays(config)
+    lidar = SynthLidar(config.lidar_beams, config.lidar_azimuths, config.lidar_range_m)
     per_key = round(KEYFRAME_PERIOD_S / LIDAR_PERIOD_S)
     rows, keyframe_points = [], []
     for j in range(-config.pre_sweeps, (len(samples) - 1) * per_key + 1):
         t = j * LIDAR_PERIOD_S
         is_key = j >= 0 and j % per_key == 0
         pose_row, ego = ego_pose(t, f"{LIDAR}/{j}")
-        sensor = ego @ lidar_pose
-        centres, sizes, yaws = scenario.agent_boxes(t)
-        close = np.linalg.norm(centres[:, :2] - sensor[:2, 3], axis=1) < config.lidar_range_m + 10
-        dirs_world = rays @ sensor[:3, :3].T
-        dist, hit = raycast(
-            sensor[:3, 3], dirs_world, centres[close], sizes[close], yaws[close], config.lidar_range_m
-        )
-        keep = hit != MISS
-        xyz = rays[keep] * dist[keep, None]
-        intensity = np.where(hit[keep] == GROUND, 8.0, 45.0)
-        points = np.concatenate([xyz, intensity[:, None], ring[keep, None]], axis=1).astype(np.float32)
+        sweep = lidar.sweep(scenario, t, ego)
         ts = _timestamp(index, t)
         folder = "samples" if is_key else "sweeps"
         filename = f"{folder}/{LIDAR}/{name}__{LIDAR}__{ts}.pcd.bin"
         (out / filename).parent.mkdir(parents=True, exist_ok=True)
-        write_lidar_points(out / filename, points)
+        write_lidar_points(out / filename, sweep.pcd())
         sample_token = (
             samples[j // per_key]["token"] if is_key else samples[max(0, -(-j // per_key))]["token"]
         )
@@ -422,7 +403,7 @@ def _write_lidar(
             )
         )
         if is_key:
-            keyframe_points.append(xyz @ sensor[:3, :3].T + sensor[:3, 3])
+            keyframe_points.append(transform_points(sweep.sensor_to_world, sweep.xyz))
     _link(rows)
     return keyframe_points
 
