@@ -5,7 +5,7 @@
 ``save_name``, ``town_name``, ``status``, ``num_infractions``, ``infractions`` (key -> messages),
 ``scores`` (``score_route`` = route completion %, ``score_penalty``, ``score_composed`` = driving score) and
 ``meta`` (``route_length`` m, ``duration_game`` s, ``duration_system`` s, plus the agent's per-tick
-``run_step`` latency in ms). Scores are aggregated as the leaderboard's statistics manager does: means over
+``run_step`` latency in ms and, from `vlga drive`, ``privileged``: what the agent reads besides its sensors). Scores are aggregated as the leaderboard's statistics manager does: means over
 all routes, sample standard deviations, infractions per driven km (outside-lane infractions in km).
 """
 
