@@ -19,7 +19,7 @@ from vlga.data.synth import SynthConfig, generate
 from vlga.data.synth.render import render_camera, road_polygons
 from vlga.data.synth.rig import cameras
 from vlga.data.synth.world import CLEARANCE_M, DEBRIS_BRAKE_MPS2, DEBRIS_CATEGORY, DEBRIS_WLH_RANGE_M, \
-    EGO_FRONT_M, LANE_WIDTH_M, STOP_GAP_RANGE_M
+    EGO_FRONT_M, LANE_WIDTH_M
 from vlga.data.synth.writer import KEYFRAME_PERIOD_S, scene_scenario, synth_config
 from vlga.data.tables import NuScenesTables
 
@@ -27,6 +27,10 @@ from vlga.data.tables import NuScenesTables
 HALT_LINE_M = LANE_WIDTH_M / 2 - EGO_WIDTH_M - CLEARANCE_M
 KINDS = ("debris_stop_or_go", "debris_nudge")
 WITH_DEBRIS = SampleConfig(image_hw=(32, 64), num_sweeps=3, collision_categories=("movable_object.debris",))
+
+
+#: The scenes of _config: 20 keyframes.
+DURATION_S = 19 * 0.5
 
 
 def _config(seed: int, **fields) -> SynthConfig:
@@ -49,9 +53,16 @@ def test_debris_position_decides_going_nudging_or_halting(seed):
         near_side = debris.d_m + debris.size_wlh[0] / 2
         halt = kind == "debris_stop_or_go" and near_side > HALT_LINE_M
         assert (ego.stop_s_m is not None) == halt
-        if halt:  # its front bumper halts 1-5 m behind the debris's rear
+        # Placed by time: braking to a halt 0.5-2 m (front bumper to its rear) behind it would start 3-3.5 s
+        # before the scene's last keyframe; a drive-on scene places it alike.
+        v0, brake_m = ego.v0_mps, ego.v0_mps**2 / (2 * DEBRIS_BRAKE_MPS2)
+        free_m = debris.s0_m - debris.size_wlh[1] / 2 - EGO_FRONT_M - brake_m  # gap + the distance cruised
+        assert v0 * (DURATION_S - 3.5) + 0.5 <= free_m <= v0 * (DURATION_S - 3.0) + 2.0
+        if halt:  # its front bumper halts 0.5-2 m behind the debris's rear, closer than behind a car (1-5 m)
             gap = debris.s0_m - debris.size_wlh[1] / 2 - (ego.stop_s_m + EGO_FRONT_M)
-            assert STOP_GAP_RANGE_M[0] <= gap <= STOP_GAP_RANGE_M[1]
+            assert 0.5 <= gap <= 2.0
+            onset_s = (ego.stop_s_m - brake_m) / v0
+            assert DURATION_S - 3.5 <= onset_s <= DURATION_S - 3.0
         else:
             shift = max(0.0, near_side + CLEARANCE_M + EGO_WIDTH_M / 2)
             assert ego.swerve_offset_m == pytest.approx(shift)
@@ -192,6 +203,12 @@ def test_sets_with_the_revised_debris_halt_get_a_new_cache_key_and_the_demo_set_
     # The keys the generator gave before debris halts braked at DEBRIS_BRAKE_MPS2 (sets cached under the first
     # brake at 2.5 m/s^2): the overlay's old world gets a new one, the demo set keeps its key.
     assert synth_config(before).key() != "synth-g1-s0-n48x20-400x224-69a5333f"
+    # ... and the key the second revision (the late stop, a 1-5 m gap) gave the overlay of that time.
+    second = dict(before, kinds=["debris_stop_or_go", "curve_left", "debris_stop_or_go", "debris_nudge",
+                                 "debris_stop_or_go", "debris_stop_or_go", "debris_stop_or_go", "follow",
+                                 "debris_stop_or_go", "curve_right", "debris_stop_or_go", "debris_nudge",
+                                 "debris_stop_or_go", "debris_stop_or_go", "debris_stop_or_go", "debris_stop_or_go"])
+    assert synth_config(second).key() != "synth-g1-s0-n48x20-400x224-73484a80"
     assert SynthConfig().key() == "synth-g1-s0-n23x20-400x224-906c762a"
 
 
@@ -201,19 +218,25 @@ def test_the_overlay_is_the_positive_control_world():
     assert data["collision_categories"] == [DEBRIS_CATEGORY]
     val = [scene_scenario(synth, i) for i in range(synth.num_scenes - synth.val_scenes, synth.num_scenes)]
     assert len(val) * synth.keyframes_per_scene >= 300
-    # The 16 val scenes cycle once through the 16 kinds, 13 of them with debris; several halt behind it for
+    # The 32 val scenes cycle twice through the 16 kinds, 15 of them with debris; several halt behind it for
     # good, others drive on past it.
-    assert len(val) == 16 and sum(s.kind.startswith("debris") for s in val) == 13
-    assert [s.kind for s in val] == list(synth.kinds)
+    assert len(val) == 32 and sum(s.kind.startswith("debris") for s in val) == 30
+    assert [s.kind for s in val] == 2 * list(synth.kinds)
     halts = [s for s in val if s.ego.stop_s_m is not None]
-    assert len(halts) >= 4 and len(halts) < [s.kind for s in val].count("debris_stop_or_go")
-    # In most val keyframes whose 3 s future holds the halt (the ego still moves and is slower 3 s on) the ego
-    # status does not show it yet.
+    assert len(halts) >= 8 and len(halts) < [s.kind for s in val].count("debris_stop_or_go")
+    # The keyframes whose 3 s future holds the halt (the ego still moves and is slower 3 s on) while the ego
+    # status does not show it yet: each has its whole future inside the scene, and together they are more
+    # than an eighth of the val samples (the 20-keyframe world placed by distance: 23 of 320).
     times = np.arange(synth.keyframes_per_scene) * KEYFRAME_PERIOD_S
-    holds = shown = 0
+    last_full_s = times[-1] - 3.0
+    holds = shown = blind = 0
     for scenario in halts:
         ego = scenario.ego
         ahead = (_speed(ego, times) > 0.1) & (_speed(ego, times + 3.0) < ego.v0_mps - 0.1)
+        braking = _status_brakes(ego, times)
+        assert (times[ahead & ~braking] <= last_full_s + 1e-9).all()
         holds += int(ahead.sum())
-        shown += int((ahead & _status_brakes(ego, times)).sum())
-    assert shown < holds / 3, (shown, holds)
+        shown += int((ahead & braking).sum())
+        blind += int((ahead & ~braking).sum())
+    assert blind > len(val) * synth.keyframes_per_scene / 8, blind
+    assert shown < holds / 2, (shown, holds)

@@ -61,7 +61,7 @@ def test_vlga_drive_world_drives_the_overlays_held_out_scenes(tmp_path, capsys):
     assert main(["drive", "--agent", "constant-velocity", "--routes", "1", "--keyframes", "3", "--world",
                  str(OVERLAY), "--out", str(out)]) == 0
     data = json.loads((out / "results.json").read_text())
-    assert data["vlga_route_set"]["scenes"] == [f"synth-{WORLD.num_scenes:04d}"]  # past the world's 48 scenes
+    assert data["vlga_route_set"]["scenes"] == [f"synth-{WORLD.num_scenes:04d}"]  # past the world's scenes
     assert f"({WORLD.num_scenes} scenes) holds them" in data["vlga_route_set"]["label"]
     kind = make_route(WORLD.num_scenes, 0, 3, WORLD).scenario.kind
     assert data["_checkpoint"]["records"][0]["scenario_name"] == f"{kind}_{WORLD.num_scenes}"

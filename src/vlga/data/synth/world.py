@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vlga.conventions.bev import EGO_CENTRE_AHEAD_M, EGO_LENGTH_M, EGO_WIDTH_M
+from vlga.conventions.horizon import NUM_FUTURE_STEPS, STEP_S
 from vlga.data.synth.rig import LIDAR_TRANSLATION_M
 
 #: The default world's scenario kinds, in the order its scenes cycle through them.
@@ -180,9 +181,17 @@ TRUCK_LENGTH_M = 6.0
 #: it brakes for v0 / 6 = 0.8-1.4 s, so in most keyframes whose 3 s future holds the halt the ego status still
 #: cruises and only the scene shows the debris (issue #29: at 2.5 m/s^2 the status announced two thirds).
 DEBRIS_BRAKE_MPS2 = 6.0
+#: ... and it halts close: the front bumper 0.5-2 m behind the debris, so a plan that misjudges the distance by
+#: more than that collides (issue #29: with 1-5 m a planner blind to the distance still stopped short).
+DEBRIS_STOP_GAP_RANGE_M = (0.5, 2.0)
+#: The debris stands where the emergency stop behind it starts this long (s, drawn) before the scene's last
+#: full 3 s horizon: every keyframe before the braking, whose status cannot show it, has its whole future in
+#: the scene (issue #29: placed by distance, short scenes cut the futures of the very samples that need the
+#: scene, and long ones spend most keyframes far from it or standing behind it).
+DEBRIS_BRAKE_LEAD_RANGE_S = (0.0, 0.5)
 #: Kinds whose draws changed after sets of them were cached, with their revision: it feeds the cache key of
 #: a set that holds them (SynthConfig.key), so none is read stale; every other set keeps its key.
-KIND_REVISIONS = {"debris_stop_or_go": 2}
+KIND_REVISIONS = {"debris_stop_or_go": 3}
 
 
 def _scaled(size: tuple[float, float, float], factor: float) -> tuple[float, float, float]:
@@ -227,7 +236,8 @@ def make_scenario(
     stop_or_go: the car stands either clear of the ego's path (it drives on) or so far into the lane that no
     nudge within the lane keeps CLEARANCE_M (it halts behind it), so its lateral position decides;
     debris_nudge / debris_stop_or_go: the same with a static debris box (DEBRIS_WLH_RANGE_M) in the car's
-    place, a halt behind it braking at DEBRIS_BRAKE_MPS2.
+    place, placed by time: a halt behind it brakes at DEBRIS_BRAKE_MPS2 from DEBRIS_BRAKE_LEAD_RANGE_S before the
+    scene's last full horizon to a gap drawn from DEBRIS_STOP_GAP_RANGE_M.
     ``obstacle_scale`` scales those obstacle cars; ``random_layout`` draws the obstacle's distance, the stop
     gap (front bumper to the car's rear), the truck's size and the kerb cars' sizes and offsets. With neither (the default world) the random
     draws are exactly those of the five original kinds.
@@ -269,14 +279,22 @@ def make_scenario(
         edge = -CLEARANCE_M - EGO_WIDTH_M / 2
         near_side = float(rng.uniform(edge - 0.6, edge + MAX_NUDGE_M)) if kind.endswith("nudge") else \
             _either(rng, (-2.8, edge - 0.1), (edge + MAX_NUDGE_M + 0.1, 0.3))
+        shift, halt = parked_car_response(near_side)
+        stop_s = None
         if debris:
+            # Placed by time, not distance (drive-on scenes too, so both kinds of scene look alike): the halt
+            # behind it would start braking at onset_s.
+            gap = EGO_FRONT_M + float(rng.uniform(*DEBRIS_STOP_GAP_RANGE_M))
+            onset_s = max(duration_s - NUM_FUTURE_STEPS * STEP_S - float(rng.uniform(*DEBRIS_BRAKE_LEAD_RANGE_S)),
+                          0.0)
+            stop_s = v0 * onset_s + v0**2 / (2 * DEBRIS_BRAKE_MPS2)
+            obstacle_s = stop_s + size[1] / 2 + gap
             agents.append(Agent("debris", category, size, obstacle_s, near_side - size[0] / 2, 0.0))
         else:
             agents.append(Agent("parked_car", category, size, obstacle_s, near_side - size[0] / 2, 0.0,
                                 depart_t_s=duration_s + 1.0, depart_speed_mps=v0))
-        shift, halt = parked_car_response(near_side)
-        brake = DEBRIS_BRAKE_MPS2 if debris else Ego.brake_mps2
-        ego = Ego(v0, stop_s_m=stop_behind(size[1]), brake_mps2=brake) if halt else \
+            stop_s = stop_behind(size[1]) if halt else None
+        ego = Ego(v0, stop_s_m=stop_s, brake_mps2=DEBRIS_BRAKE_MPS2 if debris else Ego.brake_mps2) if halt else \
             Ego(v0, swerve_center_s_m=obstacle_s, swerve_offset_m=shift, swerve_ramp_m=12.0,
                 swerve_hold_m=size[1] + 8.0)
     if kind != "swerve":
