@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from toy import batch, run, vlga_like
+import vlga.mot.attention as attention_module
 from vlga.mot.mask import VisibilityRules
 
 
@@ -42,3 +43,23 @@ def test_rows_split_by_stream_equal_one_masked_call(padded):
     assert blocks == first + full_p_g + [(15, 18, 18, False, False)]
     for n in want:
         torch.testing.assert_close(got[n], want[n], atol=1e-6, rtol=1e-5)
+
+
+def test_a_split_plan_is_reused_while_the_metadata_repeats(monkeypatch):
+    """The agent's prefix repeats its mask whenever the prompt's length does: prepare builds the split plan once
+    for equal metadata and again for other metadata of the same shapes (here U without its padding)."""
+    built = []
+    dense_mask = attention_module.dense_mask
+    monkeypatch.setattr(attention_module, "dense_mask", lambda *a: built.append(1) or dense_mask(*a))
+    mot = vlga_like()
+    b = batch(4)
+    with torch.no_grad():
+        padded = mot.prepare({n: e.embed(b, {}) for n, e in mot.experts.items()}, split_rows=True)
+        again = mot.prepare({n: e.embed(b, {}) for n, e in mot.experts.items()}, split_rows=True)
+        assert len(built) == 1 and again.attention is padded.attention
+        b["u_valid"] = torch.ones_like(b["u_valid"])
+        unpadded = mot.prepare({n: e.embed(b, {}) for n, e in mot.experts.items()}, split_rows=True)
+    assert len(built) == 2
+    # U without padding runs causally with no mask; with it, under its rows of the mask
+    assert [(x.start, x.stop, x.keys, x.mask is None, x.causal) for x in (padded.attention.blocks[0],
+            unpadded.attention.blocks[0])] == [(0, 6, 6, False, False), (0, 6, 6, True, True)]

@@ -23,6 +23,8 @@ from vlga.nn.rope import InterleavedMRoPE, apply_rope
 
 #: Rotary base when no expert brings its own (Qwen3-VL's), so a MoT of fresh experts behaves like one with U.
 DEFAULT_ROPE_THETA = 5_000_000.0
+#: Split attention plans a MoT keeps for reuse (:meth:`MoT._split_attention`), the oldest dropped first.
+SPLIT_PLANS_KEPT = 16
 
 
 @dataclass
@@ -109,6 +111,7 @@ class MoT(nn.Module):
         self._check_triangular()
         rope = self._shared_rope(experts, first.head_dim)
         self.rope = InterleavedMRoPE(first.head_dim, rope.theta, rope.sections)
+        self._split_plans: dict[tuple[int, ...], tuple[TokenMeta, TokenMeta, AttentionPlan]] = {}
 
     def _shared_rope(self, experts: Mapping[str, ExpertProtocol], head_dim: int) -> RotarySpec:
         """The one RoPE of every stream: MoTConfig's fields where set, else the owning expert's, else the
@@ -180,13 +183,30 @@ class MoT(nn.Module):
         q_meta = TokenMeta.cat(metas)
         k_meta = TokenMeta.cat([prefix.meta, q_meta]) if prefix is not None else q_meta
         offset = prefix.length if prefix is not None else 0
-        attention = AttentionPlan.build(self.config.attention_backend, self.rules.to(device), q_meta, k_meta, offset)
-        cos, sin = self.rope(torch.cat(positions, dim=2), ref.dtype)
         lengths = tuple(streams[n].tokens.shape[1] for n in names)
         if split_rows:
-            attention = attention.split_rows(lengths)
+            attention = self._split_attention(q_meta, k_meta, offset, lengths)
+        else:
+            attention = AttentionPlan.build(self.config.attention_backend, self.rules.to(device), q_meta, k_meta,
+                                            offset)
+        cos, sin = self.rope(torch.cat(positions, dim=2), ref.dtype)
         return CallPlan(tuple(names), lengths, attention, cos.split(lengths, dim=1), sin.split(lengths, dim=1),
                         k_meta, next_pos, prefix.experts if prefix is not None else ())
+
+    def _split_attention(self, q: TokenMeta, k: TokenMeta, offset: int, lengths: tuple[int, ...]) -> AttentionPlan:
+        """The split plan (:meth:`AttentionPlan.split_rows`) of the mask over ``q`` and ``k``, reused while
+        they repeat: the mask is a function of the metadata alone, and the agent's prefix repeats it whenever
+        the prompt's length does (building and analysing its ~980² mask cost ~7 ms a tick on the demo
+        policy; comparing the metadata, microseconds). Keeps :data:`SPLIT_PLANS_KEPT`, one per shape."""
+        key = (offset, k.length, *lengths)
+        kept = self._split_plans.pop(key, None)
+        if kept is None or not (kept[0].equals(q) and kept[1].equals(k)):
+            plan = AttentionPlan.build(self.config.attention_backend, self.rules.to(q.expert.device), q, k, offset)
+            kept = (q, k, plan.split_rows(lengths))
+        self._split_plans[key] = kept  # last used last: the first one is the one to drop
+        if len(self._split_plans) > SPLIT_PLANS_KEPT:
+            del self._split_plans[next(iter(self._split_plans))]
+        return kept[2]
 
     def forward(self, streams: Mapping[str, Stream], prefix: KVPrefix | None = None,
                 keep_kv: bool = False, plan: CallPlan | None = None, split_rows: bool = False) -> MoTOutput:

@@ -43,6 +43,10 @@ class TokenMeta:
     def length(self) -> int:
         return self.expert.shape[1]
 
+    def equals(self, other: "TokenMeta") -> bool:
+        """Every field equal in shape and value (reads them on the host)."""
+        return all(torch.equal(getattr(self, f), getattr(other, f)) for f in ("expert", "order", "segment", "valid"))
+
 
 @dataclass(frozen=True)
 class VisibilityRules:
