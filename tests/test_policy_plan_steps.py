@@ -1,11 +1,10 @@
 """The split sampling step: the planner's conditioning and the MoT's mask / positions are built once per plan,
-each step embeds only the actions; plans equal today's per-step re-embed, eager or compiled."""
+each step embeds only the actions; plans equal today's per-step re-embed (compiled: tests/training/test_compile.py)."""
 
 from pathlib import Path
 
 import pytest
 import torch
-from torch._dynamo.testing import CompileCounter
 
 import vlga.heads.unidrivevla_conditioning as conditioning_module
 import vlga.mot.attention as attention_module
@@ -87,22 +86,6 @@ def test_mask_positions_and_conditioning_are_built_once_per_plan(monkeypatch):
     todays_step(policy, batch)
     assert counts.take() == {"mask": 1 + steps, "rope": 1 + steps, "status": steps, "history": steps,
                              "frequencies": steps}
-
-
-def test_compiled_plan_is_one_graph_reused_across_plans_and_equals_eager():
-    policy = tiny()
-    counter = CompileCounter()  # runs the graph Dynamo captured as it is, and counts the captures
-    policy.compile_planning(backend=counter)
-    first, other = demo(policy, 0), demo(policy, 1)
-    # the next tick: other images, status and noise, the same command (U's prompt names it: another command
-    # is another prefix length and compiles once more)
-    later = {**first, "images": other["images"], "ego_velocity": first["ego_velocity"] + 1.0,
-             "action_noise": other["action_noise"]}
-    for batch in (first, later):
-        compiled = policy.plan(batch, compile=True)["trajectory"]
-        torch.testing.assert_close(compiled, policy.plan(batch)["trajectory"], atol=1e-5, rtol=0)
-    # fullgraph: a graph break would have raised; the second plan reused the first one's graph
-    assert counter.frame_count == 1 and counter.op_count > 0
 
 
 def test_a_planner_without_the_split_plans_as_before():

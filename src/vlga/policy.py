@@ -8,7 +8,8 @@ autograd graph. Planning runs every expert but the planner once, then only the p
 
 from __future__ import annotations
 
-from collections.abc import Callable, Collection, Mapping, Sequence
+from collections.abc import Callable, Collection, Iterator, Mapping, Sequence
+import contextlib
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -104,6 +105,8 @@ class VLGAPolicy(nn.Module):
             raise ConfigError(f"{where}.planner: '{config.planner}' is not among the configured experts "
                               f"({', '.join(built)})")
         self._compiled_step: Callable[..., Mapping[str, Tensor]] | None = None  # compile_planning's
+        #: compile_planning's prefix parts: (object, attribute, compiled callable), see _compiled_prefix.
+        self._compiled_parts: tuple[tuple[Any, str, Callable[..., Any]], ...] = ()
 
     @property
     def experts(self) -> Mapping[str, Expert]:
@@ -131,7 +134,8 @@ class VLGAPolicy(nn.Module):
         streams = {}
         for n in names:
             streams[n] = result.streams[n] = self.experts[n].embed(batch, result.upstream())
-        out = self.mot(streams, prefix=prefix, keep_kv=keep_kv, split_rows=split_rows)
+        plan = self.mot.prepare(streams, prefix, split_rows)  # host-side with split_rows: outside a compiled MoT
+        out = self.mot(streams, prefix=prefix, keep_kv=keep_kv, plan=plan)
         for n in names:
             if reads is None or n in reads:
                 result.outputs[n] = self.experts[n].read(out.hidden[n], streams[n], batch)
@@ -211,8 +215,8 @@ class VLGAPolicy(nn.Module):
         A cached plan whose planner splits its embed (:meth:`Expert.condition`) also builds the steps' mask,
         positions and conditioning once; each step then only embeds the actions and runs the planner's layers.
         ``ego_status_source`` ("gt" | "predicted") switches the planner's conditioning for this call only.
-        ``compile``: the steps run :meth:`compile_planning`'s compiled step (built with its defaults on first
-        use; the cached, split path only). ``times``: seconds are added to its ``encode`` (the prefix and the
+        ``compile``: the prefix's parts and the steps run :meth:`compile_planning`'s compiled ones (built with
+        its defaults on first use, after that plan's prefix, which then runs eager; the cached, split path only). ``times``: seconds are added to its ``encode`` (the prefix and the
         planner's conditioning), ``mask`` (the steps' mask and positions) and ``steps`` (the sampling loop less
         ``mask``) entries, the device synchronised at each boundary; leave it None when not measuring.
         Returns the planner's outputs (``trajectory``) and, with ``prefix_outputs``, every other expert's
@@ -221,7 +225,7 @@ class VLGAPolicy(nn.Module):
         ``split_attention``: the prefix's attention runs per expert over only the keys it sees, unmasked where
         it sees all of them or the causal triangle (:meth:`AttentionPlan.split_rows`: equal up to float
         summation order; it reads the mask on the host, so such a plan neither traces nor compiles as one
-        graph; the closed-loop agent's eager plan sets it)."""
+        graph, though ``compile`` still compiles its parts; the closed-loop agent's plan sets it)."""
         planner = self.experts[self.config.planner]
         if ego_status_source is None:
             return self._plan(batch, cached, compile, times, prefix_outputs, split_attention)
@@ -233,12 +237,41 @@ class VLGAPolicy(nn.Module):
             planner.ego_status_source = previous
 
     def compile_planning(self, backend: str | Callable = "inductor", mode: str | None = "reduce-overhead") -> None:
-        """Compile the split sampling step once for ``plan(compile=True)``, reused across plans (a new batch
-        size or device recompiles): ``torch.compile(fullgraph=True, dynamic=False)``; ``mode`` (inductor only;
-        reduce-overhead captures CUDA graphs on a GPU)."""
+        """Compile for ``plan(compile=True)``, reused across plans (a new batch size or device recompiles).
+        The split sampling step: ``torch.compile(fullgraph=True)``, ``mode`` (inductor only; reduce-overhead
+        captures CUDA graphs on a GPU). The prefix, default mode: each expert's :attr:`Expert.static_parts`
+        (U's vision tower, P's front end, G's backbone: one shape at every tick, ``dynamic=False``) and the
+        MoT's layers, whose call plan is built outside (:meth:`MoT.prepare`, host-side when split). The prompt's
+        length follows the past waypoints' text, so it changes from tick to tick: the MoT layers and the step
+        see it and compile twice, for the first length and then with the length dynamic (``dynamic=None``),
+        instead of once per length (Dynamo's recompile limit would end a route)."""
         options = {"mode": mode} if backend == "inductor" else {}
-        self._compiled_step = torch.compile(self._sample_step, fullgraph=True, dynamic=False, backend=backend,
+        self._compiled_step = torch.compile(self._sample_step, fullgraph=True, dynamic=None, backend=backend,
                                             **options)
+        parts = [(self.mot, "forward", dict(dynamic=None))]
+        for expert in self.experts.values():
+            for dotted in expert.static_parts:
+                path, _, attr = dotted.rpartition(".")
+                owner = expert.get_submodule(path)
+                if isinstance(getattr(owner, attr), nn.Module):  # a submodule: its forward
+                    owner, attr = getattr(owner, attr), "forward"
+                parts.append((owner, attr, dict(dynamic=False)))
+        self._compiled_parts = tuple((owner, attr, torch.compile(getattr(owner, attr), backend=backend, **kwargs))
+                                     for owner, attr, kwargs in parts)
+
+    @contextlib.contextmanager
+    def _compiled_prefix(self, compiled: bool) -> Iterator[None]:
+        """Within, with ``compiled``, :meth:`compile_planning`'s prefix parts run compiled: each compiled callable
+        shadows its method on that object as an instance attribute, removed on exit, so eager plans and
+        training never run it."""
+        parts = self._compiled_parts if compiled else ()
+        for owner, attr, fn in parts:
+            setattr(owner, attr, fn)
+        try:
+            yield
+        finally:
+            for owner, attr, _ in parts:
+                delattr(owner, attr)
 
     def _plan(self, batch: Mapping[str, Any], cached: bool, compile: bool, times: dict[str, float] | None,
               prefix_outputs: bool, split_attention: bool) -> dict[str, Tensor]:
@@ -247,7 +280,8 @@ class VLGAPolicy(nn.Module):
         clock = _Clock(times, next(planner.parameters()).device)
         others = [n for n in self.mot.closure({name}) if n != name]
         reads = None if prefix_outputs else set(planner.upstream_reads())
-        prefix, result = self._encode(others, batch, reads, split_attention)
+        with self._compiled_prefix(compile):
+            prefix, result = self._encode(others, batch, reads, split_attention)
         conditioning = planner.condition(batch, result.upstream()) if cached else None
         clock.lap("encode")
         if conditioning is not None:

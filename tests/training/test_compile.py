@@ -1,8 +1,10 @@
 """The joint training step and plan() compile as one graph each (torch.compile(fullgraph=True): no graph
-break, so no tokenizer or host sync inside) and agree with eager execution."""
+break, so no tokenizer or host sync inside) and agree with eager execution; the agent's compiled plan
+(plan(compile=True)) reuses its graphs across ticks."""
 
 import pytest
 import torch
+from torch._dynamo.testing import CompileCounter
 
 from test_traceable import JOINT, shape_only_config
 from vlga.data.random_batch import random_batch
@@ -77,3 +79,37 @@ def test_plan_compiles_without_graph_breaks():
         torch.manual_seed(2)  # the same generator state for both, should anything in plan() draw from it
         trajectories.append(run(plan)(batch))
     torch.testing.assert_close(trajectories[1], trajectories[0], rtol=1e-4, atol=1e-5)
+
+
+def test_the_agents_compiled_plan_reuses_its_graphs_across_prompt_lengths_and_equals_eager():
+    """plan(compile=True) on the agent's path: the prefix's static parts (U's vision tower, P's front end, G's
+    backbone), the prefix's MoT layers and the sampling step compiled. A new prompt length (the past
+    waypoints' text) recompiles only the two that see it, once, with the length dynamic; a third reuses them."""
+    policy = tiny_policy().eval()
+    counter = CompileCounter()  # runs the graphs Dynamo captured as they are, and counts the captures
+    policy.compile_planning(backend=counter)
+    lean = {"prefix_outputs": False, "split_attention": True}
+
+    def tick(seed: int, past_shift: float = 0.0) -> dict:
+        raw = random_batch(1, (64, 96), seed=seed)
+        raw["ego_past_traj"] = raw["ego_past_traj"] + past_shift  # the prompt prints it: another length
+        batch = policy.processor()(raw)
+        batch["action_noise"] = torch.randn(1, 6, 2, generator=torch.Generator().manual_seed(seed + 1))
+        return batch
+
+    first = tick(0)
+    policy.plan(first, **lean)  # einops registers its torch backend on first use; a graph traced before guards on it
+    # the next tick: other images, status and noise, the same prompt; then two other pasts, two other lengths
+    later = {**first, "images": tick(1)["images"], "ego_velocity": first["ego_velocity"] + 1.0,
+             "action_noise": tick(1)["action_noise"]}
+    batches = [first, later, tick(0, past_shift=-3.0), tick(0, past_shift=40.0)]
+    lengths = [b["input_ids"].shape[1] for b in batches]
+    assert lengths[0] == lengths[1] and len(set(lengths)) == 3
+    frames = []
+    for batch in batches:
+        compiled = policy.plan(batch, compile=True, **lean)["trajectory"]
+        frames.append(counter.frame_count)
+        torch.testing.assert_close(compiled, policy.plan(batch, **lean)["trajectory"], atol=1e-5, rtol=0)
+    # 3 static parts + the MoT + the step (fullgraph: a graph break would have raised), then MoT and step again
+    assert frames == [5, 5, 7, 7] and counter.op_count > 0
+    assert "forward" not in vars(policy.mot)  # outside a compiled plan the parts run eager

@@ -67,8 +67,10 @@ class AgentConfig:
     #: and with neither it is not written.
     metric_dir: str | None = None
     controller: ControllerConfig = field(default_factory=ControllerConfig)
-    #: Plan with the compiled sampling step (torch.compile; CUDA graphs on a GPU). The first tick of each
-    #: prompt length compiles (about a minute on a CPU), later ones reuse it.
+    #: Plan compiled (torch.compile: the prefix's vision tower, P's front end, G's backbone and MoT layers,
+    #: and the sampling step, CUDA graphs on a GPU). A route's first ticks compile (on the demo policy's CPU
+    #: ~30 s with inductor's on-disk cache warm, minutes cold); later ticks reuse it whatever the prompt's
+    #: length. Off by default: see benchmarks/RESULTS.md (#28) for what it saves against that wait.
     compile: bool = False
 
 

@@ -29,8 +29,9 @@ class Planner(Protocol):
 
 
 class CheckpointPlanner:
-    """A trained policy behind the :class:`Planner` protocol. ``compile``: plan with the compiled sampling step
-    (``VLGAPolicy.plan(compile=True)``; one compile per prompt length, on the first tick that has it).
+    """A trained policy behind the :class:`Planner` protocol. ``compile``: plan with the compiled prefix parts
+    and sampling step (``VLGAPolicy.plan(compile=True)``; compiled over the first ticks, then reused whatever
+    the prompt's length).
     ``times``: seconds per part of the plans so far (``VLGAPolicy.plan``'s ``times``: encode, mask, steps)."""
 
     def __init__(self, policy: VLGAPolicy, compile: bool = False):
@@ -59,5 +60,5 @@ def load_planner(config_path: str | None, checkpoint: str, device: torch.device 
                  quantize: str = "none", compile: bool = False) -> CheckpointPlanner:
     """A planner on ``device`` from a Lightning ``.ckpt`` (its own policy config; ``config_path`` may be None)
     or from an exported ``.safetensors`` plus the ``configs/model/*.yaml`` it was trained with; ``quantize``: the
-    frozen experts' weights (:func:`vlga.checkpoints.load_policy`); ``compile``: the sampling step compiled."""
+    frozen experts' weights (:func:`vlga.checkpoints.load_policy`); ``compile``: the plan compiled."""
     return CheckpointPlanner(load_policy(checkpoint, config_path, quantize).to(device), compile)

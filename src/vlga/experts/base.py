@@ -48,6 +48,9 @@ class Expert(nn.Module, ABC):
     Class attributes declare what the trainer and exporter need to know:
     position_rule: "own" (embed returns M-RoPE ids) or "continue" (1-D ids after the preceding streams).
     frozen_parts: submodules no stage may train (pretrained feature sources such as a vision tower).
+    static_parts: submodules (their forward) or methods, dotted from the expert, whose inputs have the same
+    shapes at every plan of one camera setup, whatever the prompt's length: what a compiled plan compiles in
+    the prefix (``VLGAPolicy.compile_planning``).
     training_only_parts: submodules dropped at inference and from exported weights.
     loss_names: the losses :meth:`loss` may return, addressed in configs as ``<expert>.<loss>``.
     presets: named YAML blocks a config may start from (``preset: <name>``, then field overrides).
@@ -59,6 +62,7 @@ class Expert(nn.Module, ABC):
     Config: ClassVar[type[ExpertConfig]] = ExpertConfig
     position_rule: ClassVar[str] = "continue"
     frozen_parts: ClassVar[tuple[str, ...]] = ()
+    static_parts: ClassVar[tuple[str, ...]] = ()
     training_only_parts: ClassVar[tuple[str, ...]] = ()
     loss_names: ClassVar[tuple[str, ...]] = ()
     presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {}

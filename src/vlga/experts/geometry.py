@@ -55,6 +55,7 @@ class GeometryConfig(ExpertConfig):
 class GeometryExpert(Expert):
     Config = GeometryConfig
     frozen_parts = ("backbone",)
+    static_parts = ("backbone",)
     training_only_parts = ("pointmap_decoder",)
     loss_names = ("pointmap",)
 

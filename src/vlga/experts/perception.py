@@ -71,6 +71,7 @@ class PerceptionConfig(ExpertConfig):
 class PerceptionExpert(Expert):
     Config = PerceptionConfig
     loss_names = ("detection", "map", "occupancy", "ego_status")
+    static_parts = ("front_end.encode",)  # the vision levels, cameras and queries: fixed by the rig
 
     def __init__(self, config: PerceptionConfig):
         check_layout(config.status_layout, "perception.status_layout", config.front_end.status_dims,

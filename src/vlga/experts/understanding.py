@@ -64,6 +64,7 @@ class UnderstandingExpert(Expert):
     Config: ClassVar[type[ExpertConfig]] = UnderstandingConfig
     position_rule: ClassVar[str] = "own"
     frozen_parts: ClassVar[tuple[str, ...]] = ("visual",)
+    static_parts: ClassVar[tuple[str, ...]] = ("visual",)  # the prompt around its tokens varies by tick
     presets = QWEN3_VL_PRESETS
 
     def __init__(self, config: UnderstandingConfig):
