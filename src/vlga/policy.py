@@ -216,7 +216,8 @@ class VLGAPolicy(nn.Module):
         positions and conditioning once; each step then only embeds the actions and runs the planner's layers.
         ``ego_status_source`` ("gt" | "predicted") switches the planner's conditioning for this call only.
         ``compile``: the prefix's parts and the steps run :meth:`compile_planning`'s compiled ones (built with
-        its defaults on first use, after that plan's prefix, which then runs eager; the cached, split path only). ``times``: seconds are added to its ``encode`` (the prefix and the
+        its defaults on first use, after that plan's prefix, which then runs eager; the cached, split path
+        only). ``times``: seconds are added to its ``encode`` (the prefix and the
         planner's conditioning), ``mask`` (the steps' mask and positions) and ``steps`` (the sampling loop less
         ``mask``) entries, the device synchronised at each boundary; leave it None when not measuring.
         Returns the planner's outputs (``trajectory``) and, with ``prefix_outputs``, every other expert's

@@ -98,7 +98,8 @@ def test_the_agents_compiled_plan_reuses_its_graphs_across_prompt_lengths_and_eq
         return batch
 
     first = tick(0)
-    policy.plan(first, **lean)  # einops registers its torch backend on first use; a graph traced before guards on it
+    policy.plan(first, **lean)  # einops registers its torch backend on first use, which a graph traced before
+    # that would guard on
     # the next tick: other images, status and noise, the same prompt; then two other pasts, two other lengths
     later = {**first, "images": tick(1)["images"], "ego_velocity": first["ego_velocity"] + 1.0,
              "action_noise": tick(1)["action_noise"]}

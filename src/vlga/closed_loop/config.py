@@ -68,9 +68,9 @@ class AgentConfig:
     metric_dir: str | None = None
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     #: Plan compiled (torch.compile: the prefix's vision tower, P's front end, G's backbone and MoT layers,
-    #: and the sampling step, CUDA graphs on a GPU). A route's first ticks compile (on the demo policy's CPU
-    #: ~30 s with inductor's on-disk cache warm, minutes cold); later ticks reuse it whatever the prompt's
-    #: length. Off by default: see benchmarks/RESULTS.md (#28) for what it saves against that wait.
+    #: and the sampling step, CUDA graphs on a GPU). A process's first route compiles over its first ticks
+    #: (the demo policy on a CPU: about a minute with inductor's on-disk cache warm, minutes cold); later
+    #: ticks and routes reuse it whatever the prompt's length. Off by default: benchmarks/RESULTS.md (#28).
     compile: bool = False
 
 
