@@ -7,8 +7,9 @@ The contenders of each comparison run in this process on the same inputs, noise 
 checkpoint is loaded). The planning contenders take turns in every round, so load on a shared machine hits
 them alike; per part the median over rounds is printed. "per-step (today's)" is the sampling step without the
 planner's split embed (each step re-embeds and rebuilds the mask over every prefix key: the fallback path);
-"split" builds mask, positions and conditioning once per plan; "compiled" runs the split step through
-torch.compile (inductor; --no-compile skips it, its first plan is the compile and is not timed).
+"split" builds mask, positions and conditioning once per plan; "compiled" is ``plan(compile=True)``: the split
+step and the prefix's static parts and MoT layers through torch.compile (inductor; --no-compile skips it, its
+first plan is the compile and is not timed).
 """
 
 from __future__ import annotations
@@ -91,7 +92,7 @@ def main() -> None:
     ap.add_argument("--batch-size", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
-    ap.add_argument("--no-compile", action="store_true", help="skip the compiled step (its compile takes ~1 min)")
+    ap.add_argument("--no-compile", action="store_true", help="skip the compiled plan (its compile takes minutes)")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
