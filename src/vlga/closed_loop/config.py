@@ -69,8 +69,10 @@ class AgentConfig:
     #: and with neither it is not written.
     metric_dir: str | None = None
     controller: ControllerConfig = field(default_factory=ControllerConfig)
-    #: Plan with the compiled sampling step (torch.compile; CUDA graphs on a GPU). The first tick of each
-    #: prompt length compiles (about a minute on a CPU), later ones reuse it.
+    #: Plan compiled (torch.compile: the prefix's vision tower, P's front end, G's backbone and MoT layers,
+    #: and the sampling step, CUDA graphs on a GPU). A process's first route compiles over its first ticks
+    #: (the demo policy on a CPU: about a minute with inductor's on-disk cache warm, minutes cold); later
+    #: ticks and routes reuse it whatever the prompt's length. Off by default: benchmarks/RESULTS.md (#28).
     compile: bool = False
     #: Earlier LiDAR sweeps in the privileged GT pointmap: the data config's ``num_sweeps`` the policy was trained
     #: with (configs/data/demo.yaml: 10). Read only for a policy whose geometry expert reads the GT pointmap (the
