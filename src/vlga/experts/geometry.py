@@ -140,21 +140,28 @@ class GeometryExpert(Expert):
         if missing:
             raise KeyError(f"geometry: the pointmap loss needs batch['{missing[0]}']")
         pred = outputs if "pointmap_xyz_m" in outputs else self.decode_pointmap(outputs["hidden"], stream)
-        c = self.config
-        valid = batch["pointmap_valid"].bool() & depth_in_range(
-            batch["pointmap"], batch["cam_to_lidar"], c.min_depth_m, c.max_depth_m
-        )
-        gt_m, valid = pool_targets(batch["pointmap"].float(), valid, c.supervision_stride)
+        gt_m, valid = self.pointmap_targets(batch)
         if gt_m.shape[:-1] != pred["pointmap_conf_logit"].shape:
             raise ValueError(
-                f"geometry: batch['pointmap'] at supervision stride {c.supervision_stride} is "
+                f"geometry: batch['pointmap'] at supervision stride {self.config.supervision_stride} is "
                 f"{tuple(gt_m.shape[:-1])}, the decoder gives {tuple(pred['pointmap_conf_logit'].shape)}"
             )
         return {
             "pointmap": pointmap_loss(
-                pred["pointmap_xyz_m"], pred["pointmap_conf_logit"], gt_m, valid, c.b_floor_m
+                pred["pointmap_xyz_m"], pred["pointmap_conf_logit"], gt_m, valid, self.config.b_floor_m
             )
         }
+
+    def pointmap_targets(self, batch: Mapping[str, Any]) -> tuple[Tensor, Tensor]:
+        """What the pointmap loss supervises: batch pointmap (B, V, H, W, 3) m LIDAR_TOP, pointmap_valid and
+        cam_to_lidar -> GT (B, V, H/s, W/s, 3) m LIDAR_TOP and its mask (B, V, H/s, W/s) bool: valid pixels
+        whose camera depth lies in [min_depth_m, max_depth_m], pooled to the decoder's resolution
+        (s = supervision_stride)."""
+        c = self.config
+        valid = batch["pointmap_valid"].bool() & depth_in_range(
+            batch["pointmap"], batch["cam_to_lidar"], c.min_depth_m, c.max_depth_m
+        )
+        return pool_targets(batch["pointmap"].float(), valid, c.supervision_stride)
 
     def example_batch(self, batch_size: int, generator: torch.Generator) -> dict[str, Any]:
         """Two views of 2×3 G tokens, GT points about 10 m in front of each camera, half valid."""
