@@ -8,6 +8,8 @@ import pytest
 import torch
 
 from vlga.config import ConfigError
+from vlga.heads.pointmap_loss import pointmap_loss
+from vlga.policy import ExpertSpec, PolicyConfig, VLGAPolicy
 
 PATH = Path(__file__).parents[2] / "benchmarks" / "pointmap_error.py"
 spec = importlib.util.spec_from_file_location("pointmap_error", PATH)
@@ -71,3 +73,20 @@ def test_an_unknown_data_argument_names_the_file(tmp_path):
     (tmp_path / "list.yaml").write_text("data: [1, 2]\n")
     with pytest.raises(ConfigError, match=r"list\.yaml: data must be a mapping"):
         pointmap_error.data_block(tmp_path / "list.yaml")
+
+
+def test_decode_is_the_pointmap_the_training_loss_scores():
+    # A policy of G alone (random weights); the loss recomputed from the benchmark's decoded pointmap and
+    # targets must equal the training entry's, or the benchmark measures another pointmap than L_pmap's.
+    small = {"sees": [], "hidden_size": 32, "intermediate_size": 64, "num_layers": 1,
+             "decoder": {"num_layers": 1, "num_heads": 2, "head_hidden_size": 32}}
+    policy = VLGAPolicy(PolicyConfig(experts={"geometry": ExpertSpec("geometry", small)}, planner="")).eval()
+    geometry = policy.experts["geometry"]
+    batch = geometry.example_batch(2, torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        _, parts = policy.losses(batch, {"geometry.pointmap": 1.0})
+    pred = pointmap_error.decode(policy, batch)
+    gt_m, valid = geometry.pointmap_targets(batch)
+    recomputed = pointmap_loss(pred["pointmap_xyz_m"], pred["pointmap_conf_logit"], gt_m, valid,
+                               geometry.config.b_floor_m)
+    torch.testing.assert_close(recomputed, parts["geometry.pointmap"])
