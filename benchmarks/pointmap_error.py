@@ -14,10 +14,13 @@ are consecutive keyframes of the first val scenes, and in the ego frame a static
 ego at rest repeat from keyframe to keyframe: the fewer scenes N spans, the harder the baseline is to beat.
 
 Prints the Euclidean error's median and mean (m) and its median relative to the point's range (|err| / |gt|,
-range from the LiDAR origin) for both, the decoder's confidence scale b = softplus(logit) + b_floor (m, the
-loss's expected L1 residual) averaged over the valid pixels, and ends with ``RESULT pointmap_median_err_m=...
-mean_gt_median_err_m=... ratio=... samples=...`` (ratio = decoded median / baseline median; below 1 the
-decoder beats the baseline).
+range from the LiDAR origin) for both, over all valid pixels and over those off the ground (GT more than
+OFF_GROUND_M above LIDAR_TOP's nominal ground plane, z = -1.84 m: the obstacles; most valid pixels are road,
+whose points under a fixed camera ray repeat in the ego frame), the decoder's confidence scale
+b = softplus(logit) + b_floor (m, the loss's expected L1 residual) averaged over the valid pixels, and ends
+with ``RESULT pointmap_median_err_m=... mean_gt_median_err_m=... ratio=... samples=...
+off_ground_median_err_m=... off_ground_mean_gt_median_err_m=...`` (ratio = decoded median / baseline median
+over all valid pixels; below 1 the decoder beats the baseline).
 """
 
 from __future__ import annotations
@@ -34,9 +37,12 @@ from vlga.checkpoints import latest_checkpoint, load_policy
 from vlga.config import ConfigError, read_yaml
 from vlga.data.collate import Collate
 from vlga.data.datamodule import NuScenesDataModule
+from vlga.viz.camera import NUSCENES_LIDAR_GROUND_Z_M
 
 ROOT = Path(__file__).resolve().parents[1]
 WORLD = ROOT / "configs/positive_control.yaml"
+#: Height (m) above the nominal ground plane from which a GT point counts as off the ground (an obstacle).
+OFF_GROUND_M = 0.3
 
 
 def data_block(world: Path) -> dict:
@@ -80,6 +86,12 @@ def mean_gt(gt_m: Tensor, valid: Tensor) -> Tensor:
     return (gt_m.float() * weight).sum(0) / weight.sum(0).clamp(min=1.0)
 
 
+def off_ground(gt_m: Tensor, valid: Tensor) -> Tensor:
+    """gt_m (..., 3) m LIDAR_TOP, valid (...) -> (K,) bool per valid pixel, in :func:`pixel_errors`' order:
+    its GT lies more than OFF_GROUND_M above the nominal ground plane."""
+    return gt_m[..., 2][valid] > NUSCENES_LIDAR_GROUND_Z_M + OFF_GROUND_M
+
+
 def decode(policy, batch) -> dict[str, Tensor]:
     """G's decoded pointmap as the pointmap loss reads it: pointmap_xyz_m (B, V, h, w, 3) m LIDAR_TOP and
     pointmap_conf_logit (B, V, h, w)."""
@@ -91,7 +103,7 @@ def decode(policy, batch) -> dict[str, Tensor]:
 @torch.no_grad()
 def measure(policy, dm: NuScenesDataModule, dataset, samples: int, batch_size: int) -> dict[str, Tensor]:
     """Over the first ``samples`` of ``dataset``: per valid pixel the decoded and the mean-GT baseline's
-    errors (m) and relative errors, and the confidence scale b (m)."""
+    errors (m) and relative errors, the confidence scale b (m) and whether its GT is off the ground."""
     geometry = policy.experts["geometry"]
     collate = Collate((), policy.processor())  # the loaders' collate: items -> the policy's batch
     errs, rels, scales, gts, valids = [], [], [], [], []
@@ -110,7 +122,14 @@ def measure(policy, dm: NuScenesDataModule, dataset, samples: int, batch_size: i
     gt_m, valid = torch.cat(gts), torch.cat(valids)
     base_err, base_rel = pixel_errors(mean_gt(gt_m, valid).expand_as(gt_m), gt_m, valid)
     return {"err": torch.cat(errs), "rel": torch.cat(rels), "b": torch.cat(scales), "base_err": base_err,
-            "base_rel": base_rel}
+            "base_rel": base_rel, "off_ground": off_ground(gt_m, valid)}
+
+
+def summary(err: Tensor, rel: Tensor) -> tuple[float, float, float]:
+    """(median, mean) of ``err`` and the median of ``rel``; NaN for no pixels."""
+    if not len(err):
+        return (float("nan"),) * 3
+    return err.median().item(), err.mean().item(), rel.median().item()
 
 
 def warn_if_other_world(run: Path, world: Path, dm: NuScenesDataModule) -> None:
@@ -161,16 +180,23 @@ def main() -> None:
     m = measure(policy, dm, val, samples, args.batch_size)
     if not len(m["err"]):
         raise SystemExit(f"error: the first {samples} val samples have no valid GT pixel")
-    med, base_med = m["err"].median().item(), m["base_err"].median().item()
-    ratio = med / base_med if base_med > 0 else float("inf")
-    print(f"{args.run}: {samples} val samples of {args.world}, {len(m['err'])} valid GT pixels")
-    print("| pointmap | median error (m) | mean error (m) | median error / range |\n|---|---|---|---|")
-    print(f"| decoded | {med:.3f} | {m['err'].mean().item():.3f} | {m['rel'].median().item():.3f} |")
-    print(f"| per-pixel mean GT | {base_med:.3f} | {m['base_err'].mean().item():.3f} | "
-          f"{m['base_rel'].median().item():.3f} |")
+    off = m["off_ground"]
+    print(f"{args.run}: {samples} val samples of {args.world}, {len(off)} valid GT pixels, "
+          f"{100 * off.float().mean().item():.1f} % of them off the ground")
+    print("| pointmap | pixels | median error (m) | mean error (m) | median error / range |")
+    print("|---|---|---|---|---|")
+    medians = {}
+    for pixels, keep in (("all", torch.ones_like(off)), ("off the ground", off)):
+        for name, err, rel in (("decoded", m["err"], m["rel"]), ("baseline", m["base_err"], m["base_rel"])):
+            medians[pixels, name], mean, rel_median = summary(err[keep], rel[keep])
+            label = "decoded" if name == "decoded" else "per-pixel mean GT"
+            print(f"| {label} | {pixels} | {medians[pixels, name]:.3f} | {mean:.3f} | {rel_median:.3f} |")
     print(f"decoder confidence scale b: mean {m['b'].mean().item():.3f} m over the valid pixels")
-    print(f"RESULT pointmap_median_err_m={med:.3f} mean_gt_median_err_m={base_med:.3f} "
-          f"ratio={ratio:.2f} samples={samples}")
+    med, base_med = medians["all", "decoded"], medians["all", "baseline"]
+    ratio = med / base_med if base_med > 0 else float("inf")
+    print(f"RESULT pointmap_median_err_m={med:.3f} mean_gt_median_err_m={base_med:.3f} ratio={ratio:.3g} "
+          f"samples={samples} off_ground_median_err_m={medians['off the ground', 'decoded']:.3f} "
+          f"off_ground_mean_gt_median_err_m={medians['off the ground', 'baseline']:.3f}")
 
 
 if __name__ == "__main__":

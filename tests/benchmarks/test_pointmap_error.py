@@ -52,6 +52,14 @@ def test_mean_gt_baseline_by_hand_on_three_samples():
     torch.testing.assert_close(rel, torch.tensor([2.0 / 10.0, 1.0, 0.0, 2.0 / 14.0, 1.0 / 3.0]))
 
 
+def test_off_ground_keeps_points_above_the_road_in_the_order_of_the_errors():
+    # LIDAR_TOP sits 1.84 m above the road: z = -1.84 is road, -1.60 (0.24 m up) still counts as road,
+    # -1.0 is an obstacle; the invalid pixel (an obstacle's height, but invalid) is not scored at all.
+    gt = torch.tensor([[-1.0, 5.0, -1.84], [0.0, 8.0, -1.0], [2.0, 4.0, -1.60], [0.0, 3.0, 0.0]])
+    valid = torch.tensor([True, True, True, False])
+    assert pointmap_error.off_ground(gt, valid).tolist() == [False, True, False]
+
+
 def test_data_block_of_an_overlay_a_stage_config_and_a_run_config(tmp_path):
     (tmp_path / "overlay.yaml").write_text("data:\n  synth: {num_scenes: 4}\n")
     (tmp_path / "data").mkdir()
