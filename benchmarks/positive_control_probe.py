@@ -2,7 +2,7 @@
 tokens A reads, does A look at G, and do its plans follow G?
 
 Usage: python benchmarks/positive_control_probe.py --oracle RUN_DIR [--reference RUN_DIR]
-       [--parts counts,probe,attention,plans]
+       [--parts counts,probe,attention,plans,driveon]
 RUN_DIR is an ablation run (``OUT/seed_0/privileged_geometry``), its newest last.ckpt evaluated on its EMA
 weights as `vlga test` does. Data: configs/positive_control.yaml (train split to fit, val split to score).
 
@@ -21,6 +21,11 @@ weights as `vlga test` does. Data: configs/positive_control.yaml (train split to
 3. plans: on the val hazard samples, collisions of the plan with GT ego status (keyed noise, seed 0) and the
    mean waypoint shift when the cameras and pointmap come from another hazard sample (ego status, past and
    command kept) and, for the oracle, when only G's pointmap does or G's pointmap is empty.
+4. driveon (the swap check a positive control needs beside its collision gain): each val hazard sample planned
+   again with the cameras and pointmap of a val sample whose GT drives on (travels at least DRIVE_ON_SHARE of
+   the constant-velocity distance in 3 s; drawn at random, seed 0), its own ego status, past and command kept,
+   the same keyed noise. An A that reads the debris plans farther with the clear scene: the planned travel
+   (path length, m) with the own and the swapped scene, the GT's, the mean waypoint shift and the collisions.
 Ends with ``RESULT key=value ...``.
 """
 
@@ -51,6 +56,8 @@ LAMBDAS = 10.0 ** np.arange(-3, 5)
 #: What U, P and G read of the scene; the plans' "scene" variant takes them from another sample.
 #: Forward acceleration (m/s^2, LIDAR_TOP +y) below which the ego status shows braking.
 BRAKING_MPS2 = -0.5
+#: A val sample "drives on" when its GT travels at least this share of the constant-velocity distance in 3 s.
+DRIVE_ON_SHARE = 0.9
 SCENE_KEYS = ("images", "pointmap", "pointmap_valid", "intrinsics", "cam_to_lidar")
 
 
@@ -229,6 +236,26 @@ def hazards(dataset) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(hazard), np.concatenate(braking)
 
 
+def drive_on(dataset) -> np.ndarray:
+    """Per sample of ``dataset``: (N,) bool, its whole 3 s GT future is known, moves (above 1 m/s) and travels at
+    least DRIVE_ON_SHARE of the constant-velocity distance."""
+    keep = []
+    for start in range(0, len(dataset), 16):
+        batch = collate_samples([dataset[i] for i in range(start, min(start + 16, len(dataset)))])
+        speed = batch["ego_velocity"].float().norm(dim=-1)
+        gt = travel_m(batch["ego_fut_traj"].float())
+        cv = travel_m(constant_velocity_plan(batch["ego_velocity"].float()))
+        full = batch["ego_fut_mask"].bool().all(dim=1)
+        keep.append((full & (speed > 1.0) & (gt >= DRIVE_ON_SHARE * cv)).numpy())
+    return np.concatenate(keep)
+
+
+def travel_m(traj: torch.Tensor) -> torch.Tensor:
+    """(B, T, 2) waypoints (m, ego frame, from the origin) -> (B,) path length (m)."""
+    steps = torch.diff(traj, dim=1, prepend=torch.zeros_like(traj[:, :1]))
+    return steps.norm(dim=-1).sum(dim=1)
+
+
 def run_counts(splits: dict, out: dict) -> None:
     """Hazard samples per split, apart by whether the ego status already brakes."""
     for name, (hazard, braking) in splits.items():
@@ -318,17 +345,38 @@ def run_plans(policy, batch, out: dict, tag: str) -> None:
     print(line, flush=True)
 
 
+@torch.no_grad()
+def run_drive_on(policy, batch, clear, out: dict, tag: str) -> None:
+    """Hazard samples ``batch`` planned with their own scene and with the scene of the drive-on samples
+    ``clear`` (same length: one clear sample per hazard sample)."""
+    grid = debris_grid(batch).to(torch.uint8)
+    noise = keyed_noise(0, batch["sample_token"], 0)
+    swapped = dict(batch, **{k: clear[k] for k in SCENE_KEYS})
+    own = policy.plan(dict(batch, action_noise=noise), ego_status_source="gt")["trajectory"].float()
+    other = policy.plan(dict(swapped, action_noise=noise), ego_status_source="gt")["trajectory"].float()
+    hits = [int(planning_errors(t, batch["ego_fut_traj"], batch["ego_fut_mask"], grid)[1].any(1).sum())
+            for t in (own, other)]
+    gt_m = float(travel_m(batch["ego_fut_traj"].float()).mean())
+    own_m, other_m = float(travel_m(own).mean()), float(travel_m(other).mean())
+    shift = float((other - own).norm(dim=-1).mean())
+    print(f"{tag}: on {len(noise)} hazard samples, planned 3 s travel {own_m:.2f} m with their own scene, "
+          f"{other_m:.2f} m with a drive-on sample's (GT {gt_m:.2f} m); plan shift {100 * shift:.1f} cm; "
+          f"hits {hits[0]} / {hits[1]}", flush=True)
+    out[f"{tag}_driveon_travel_gain_m"] = f"{other_m - own_m:.2f}"
+    out[f"{tag}_driveon_shift_cm"] = f"{100 * shift:.1f}"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--oracle", type=Path, help="a privileged_geometry run directory")
     parser.add_argument("--reference", type=Path,
                         help="a no_geometry run directory (attention and plans only)")
-    parser.add_argument("--parts", default="counts,probe,attention,plans")
+    parser.add_argument("--parts", default="counts,probe,attention,plans,driveon")
     args = parser.parse_args()
     torch.manual_seed(0)
     parts = set(args.parts.split(","))
     if parts - {"counts"} and args.oracle is None:
-        parser.error("--oracle is needed for the parts probe, attention and plans")
+        parser.error("--oracle is needed for the parts probe, attention, plans and driveon")
     train, val = datasets()
     out: dict = {}
     val_hazard = hazards(val)
@@ -340,8 +388,14 @@ def main() -> None:
     if "probe" in parts:
         run_probe(runs["oracle"], train, val, out)
     hazard = [int(i) for i in np.flatnonzero(val_hazard[0])]
+    if "driveon" in parts:
+        candidates = np.flatnonzero(drive_on(val) & ~val_hazard[0])
+        clear_idx = np.random.default_rng(0).choice(candidates, size=len(hazard))
+        print(f"driveon: {len(candidates)} val samples drive on; one drawn per hazard sample (seed 0)")
     for tag, policy in runs.items():
         batch = model_batch(policy, [val[i] for i in hazard])
+        if "driveon" in parts:
+            run_drive_on(policy, batch, model_batch(policy, [val[int(i)] for i in clear_idx]), out, tag)
         if "attention" in parts:
             run_attention(policy, batch, out, tag)
         if "plans" in parts:

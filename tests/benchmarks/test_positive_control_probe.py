@@ -53,3 +53,27 @@ def test_status_brakes_reads_the_forward_acceleration_only():
     # slight slowing just above the threshold.
     batch = {"ego_accel": torch.tensor([[0.0, -2.5], [0.0, 0.0], [-3.0, 0.0], [0.0, -0.4]])}
     np.testing.assert_array_equal(probe_module.status_brakes(batch), [True, False, False, False])
+
+
+def test_travel_is_the_path_length_from_the_origin():
+    # 3 m forward, then 4 m right: 7 m of path, though the last waypoint is 5 m from the origin.
+    traj = torch.tensor([[[0.0, 3.0], [4.0, 3.0]], [[0.0, 0.0], [0.0, 0.0]]])
+    np.testing.assert_allclose(probe_module.travel_m(traj).numpy(), [7.0, 0.0])
+
+
+def _sample(speed_mps: float, travel_m: float, full: bool = True) -> dict:
+    # 6 waypoints at 0.5 s straight ahead (+y), evenly spaced to ``travel_m``.
+    fut = torch.zeros(6, 2)
+    fut[:, 1] = torch.linspace(travel_m / 6, travel_m, 6)
+    mask = torch.ones(6, dtype=torch.bool)
+    if not full:
+        mask[-1] = False
+    return {"gt_boxes": torch.zeros(0, 9), "ego_velocity": torch.tensor([0.0, speed_mps]),
+            "ego_fut_traj": fut, "ego_fut_mask": mask}
+
+
+def test_drive_on_keeps_moving_samples_with_their_whole_future_that_keep_their_speed():
+    # Constant velocity at 5 m/s covers 15 m in 3 s: keep 14.5 m (97 %), drop 12 m (80 %: slows), a standing
+    # sample, and one whose future is cut at the scene's end.
+    dataset = [_sample(5.0, 14.5), _sample(5.0, 12.0), _sample(0.0, 0.0), _sample(5.0, 15.0, full=False)]
+    np.testing.assert_array_equal(probe_module.drive_on(dataset), [True, False, False, False])
