@@ -362,6 +362,13 @@ def run_drive_on(policy, batch, clear, out: dict, tag: str) -> None:
     print(f"{tag}: on {len(noise)} hazard samples, planned 3 s travel {own_m:.2f} m with their own scene, "
           f"{other_m:.2f} m with a drive-on sample's (GT {gt_m:.2f} m); plan shift {100 * shift:.1f} cm; "
           f"hits {hits[0]} / {hits[1]}", flush=True)
+    brakes = torch.from_numpy(status_brakes(batch))
+    gt_all = travel_m(batch["ego_fut_traj"].float())
+    hit_own = planning_errors(own, batch["ego_fut_traj"], batch["ego_fut_mask"], grid)[1].any(1)
+    for name, keep in (("braking in the status", brakes), ("status-blind", ~brakes)):
+        if keep.any():
+            print(f"{tag}:   {int(keep.sum())} {name}: planned {float(travel_m(own)[keep].mean()):.2f} m (GT "
+                  f"{float(gt_all[keep].mean()):.2f} m), {int(hit_own[keep].sum())} hit", flush=True)
     out[f"{tag}_driveon_travel_gain_m"] = f"{other_m - own_m:.2f}"
     out[f"{tag}_driveon_shift_cm"] = f"{100 * shift:.1f}"
 
