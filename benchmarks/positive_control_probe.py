@@ -225,29 +225,14 @@ def status_brakes(batch) -> np.ndarray:
     return batch["ego_accel"][:, 1].float().numpy() < BRAKING_MPS2
 
 
-def hazards(dataset) -> tuple[np.ndarray, np.ndarray]:
-    """Per sample of ``dataset``: (N,) bool hazard (its constant-velocity plan hits the debris) and (N,) bool
-    whether its ego status shows braking."""
-    hazard, braking = [], []
-    for start in range(0, len(dataset), 16):
-        batch = collate_samples([dataset[i] for i in range(start, min(start + 16, len(dataset)))])
-        hazard.append(targets(batch)["hazard"] > 0.5)
-        braking.append(status_brakes(batch))
-    return np.concatenate(hazard), np.concatenate(braking)
-
-
-def drive_on(dataset) -> np.ndarray:
-    """Per sample of ``dataset``: (N,) bool, its whole 3 s GT future is known, moves (above 1 m/s) and travels at
-    least DRIVE_ON_SHARE of the constant-velocity distance."""
-    keep = []
-    for start in range(0, len(dataset), 16):
-        batch = collate_samples([dataset[i] for i in range(start, min(start + 16, len(dataset)))])
-        speed = batch["ego_velocity"].float().norm(dim=-1)
-        gt = travel_m(batch["ego_fut_traj"].float())
-        cv = travel_m(constant_velocity_plan(batch["ego_velocity"].float()))
-        full = batch["ego_fut_mask"].bool().all(dim=1)
-        keep.append((full & (speed > 1.0) & (gt >= DRIVE_ON_SHARE * cv)).numpy())
-    return np.concatenate(keep)
+def drives_on(batch) -> np.ndarray:
+    """(B,) bool: the sample's whole 3 s GT future is known, it moves (above 1 m/s) and its GT travels at least
+    DRIVE_ON_SHARE of the constant-velocity distance."""
+    speed = batch["ego_velocity"].float().norm(dim=-1)
+    gt = travel_m(batch["ego_fut_traj"].float())
+    cv = travel_m(constant_velocity_plan(batch["ego_velocity"].float()))
+    full = batch["ego_fut_mask"].bool().all(dim=1)
+    return (full & (speed > 1.0) & (gt >= DRIVE_ON_SHARE * cv)).numpy()
 
 
 def travel_m(traj: torch.Tensor) -> torch.Tensor:
@@ -256,9 +241,22 @@ def travel_m(traj: torch.Tensor) -> torch.Tensor:
     return steps.norm(dim=-1).sum(dim=1)
 
 
+def hazards(dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per sample of ``dataset``, in one pass over it: (N,) bool hazard (its constant-velocity plan hits the
+    debris), (N,) bool whether its ego status shows braking and (N,) bool whether it drives on
+    (:func:`drives_on`)."""
+    hazard, braking, clear = [], [], []
+    for start in range(0, len(dataset), 16):
+        batch = collate_samples([dataset[i] for i in range(start, min(start + 16, len(dataset)))])
+        hazard.append(targets(batch)["hazard"] > 0.5)
+        braking.append(status_brakes(batch))
+        clear.append(drives_on(batch))
+    return np.concatenate(hazard), np.concatenate(braking), np.concatenate(clear)
+
+
 def run_counts(splits: dict, out: dict) -> None:
     """Hazard samples per split, apart by whether the ego status already brakes."""
-    for name, (hazard, braking) in splits.items():
+    for name, (hazard, braking, _) in splits.items():
         shown, blind = int((hazard & braking).sum()), int((hazard & ~braking).sum())
         print(f"{name}: {int(hazard.sum())} of {len(hazard)} samples are hazards, {shown} of them braking in the "
               f"ego status, {blind} not ({100 * blind / len(hazard):.1f} % of the split)")
@@ -354,22 +352,19 @@ def run_drive_on(policy, batch, clear, out: dict, tag: str) -> None:
     swapped = dict(batch, **{k: clear[k] for k in SCENE_KEYS})
     own = policy.plan(dict(batch, action_noise=noise), ego_status_source="gt")["trajectory"].float()
     other = policy.plan(dict(swapped, action_noise=noise), ego_status_source="gt")["trajectory"].float()
-    hits = [int(planning_errors(t, batch["ego_fut_traj"], batch["ego_fut_mask"], grid)[1].any(1).sum())
-            for t in (own, other)]
-    gt_m = float(travel_m(batch["ego_fut_traj"].float()).mean())
-    own_m, other_m = float(travel_m(own).mean()), float(travel_m(other).mean())
+    hit_own, hit_other = (planning_errors(t, batch["ego_fut_traj"], batch["ego_fut_mask"], grid)[1].any(1)
+                          for t in (own, other))
+    gt_m, own_m, other_m = (travel_m(t) for t in (batch["ego_fut_traj"].float(), own, other))
     shift = float((other - own).norm(dim=-1).mean())
-    print(f"{tag}: on {len(noise)} hazard samples, planned 3 s travel {own_m:.2f} m with their own scene, "
-          f"{other_m:.2f} m with a drive-on sample's (GT {gt_m:.2f} m); plan shift {100 * shift:.1f} cm; "
-          f"hits {hits[0]} / {hits[1]}", flush=True)
+    print(f"{tag}: on {len(noise)} hazard samples, planned 3 s travel {float(own_m.mean()):.2f} m with their own "
+          f"scene, {float(other_m.mean()):.2f} m with a drive-on sample's (GT {float(gt_m.mean()):.2f} m); plan "
+          f"shift {100 * shift:.1f} cm; hits {int(hit_own.sum())} / {int(hit_other.sum())}", flush=True)
     brakes = torch.from_numpy(status_brakes(batch))
-    gt_all = travel_m(batch["ego_fut_traj"].float())
-    hit_own = planning_errors(own, batch["ego_fut_traj"], batch["ego_fut_mask"], grid)[1].any(1)
     for name, keep in (("braking in the status", brakes), ("status-blind", ~brakes)):
         if keep.any():
-            print(f"{tag}:   {int(keep.sum())} {name}: planned {float(travel_m(own)[keep].mean()):.2f} m (GT "
-                  f"{float(gt_all[keep].mean()):.2f} m), {int(hit_own[keep].sum())} hit", flush=True)
-    out[f"{tag}_driveon_travel_gain_m"] = f"{other_m - own_m:.2f}"
+            print(f"{tag}:   {int(keep.sum())} {name}: planned {float(own_m[keep].mean()):.2f} m (GT "
+                  f"{float(gt_m[keep].mean()):.2f} m), {int(hit_own[keep].sum())} hit", flush=True)
+    out[f"{tag}_driveon_travel_gain_m"] = f"{float(other_m.mean() - own_m.mean()):.2f}"
     out[f"{tag}_driveon_shift_cm"] = f"{100 * shift:.1f}"
 
 
@@ -396,7 +391,7 @@ def main() -> None:
         run_probe(runs["oracle"], train, val, out)
     hazard = [int(i) for i in np.flatnonzero(val_hazard[0])]
     if "driveon" in parts:
-        candidates = np.flatnonzero(drive_on(val) & ~val_hazard[0])
+        candidates = np.flatnonzero(val_hazard[2] & ~val_hazard[0])
         clear_idx = np.random.default_rng(0).choice(candidates, size=len(hazard))
         print(f"driveon: {len(candidates)} val samples drive on; one drawn per hazard sample (seed 0)")
     for tag, policy in runs.items():

@@ -6,6 +6,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from vlga.data.collate import collate_samples
+
 PATH = Path(__file__).parents[2] / "benchmarks" / "positive_control_probe.py"
 spec = importlib.util.spec_from_file_location("positive_control_probe", PATH)
 probe_module = importlib.util.module_from_spec(spec)
@@ -76,4 +78,4 @@ def test_drive_on_keeps_moving_samples_with_their_whole_future_that_keep_their_s
     # Constant velocity at 5 m/s covers 15 m in 3 s: keep 14.5 m (97 %), drop 12 m (80 %: slows), a standing
     # sample, and one whose future is cut at the scene's end.
     dataset = [_sample(5.0, 14.5), _sample(5.0, 12.0), _sample(0.0, 0.0), _sample(5.0, 15.0, full=False)]
-    np.testing.assert_array_equal(probe_module.drive_on(dataset), [True, False, False, False])
+    np.testing.assert_array_equal(probe_module.drives_on(collate_samples(dataset)), [True, False, False, False])
